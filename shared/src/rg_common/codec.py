@@ -1,0 +1,101 @@
+"""Wire codec: MessagePack for every payload, JSON accepted (and optionally answered) for
+the request/reply services.
+
+``decode`` raises only :class:`MessageError`, whatever the bytes.
+"""
+
+from __future__ import annotations
+
+import json
+from typing import TypeVar
+
+import msgpack
+
+from . import keys
+from .errors import MessageError
+from .messages import (
+    JointCommand,
+    LogEvent,
+    Message,
+    ObjectPose,
+    PlanEvent,
+    ProgressEvent,
+    RollerState,
+)
+
+MSGPACK_ENCODING = "application/msgpack"
+JSON_ENCODING = "application/json"
+MAX_PAYLOAD_BYTES = 16 * 1024 * 1024
+"""Payloads above this size are rejected before parsing."""
+
+M = TypeVar("M", bound=Message)
+
+
+def encode(msg: Message) -> bytes:
+    return msgpack.packb(msg.to_wire(), use_bin_type=True)
+
+
+def encode_json(msg: Message) -> bytes:
+    return json.dumps(msg.to_wire(), separators=(",", ":")).encode()
+
+
+def encode_as(msg: Message, want_json: bool) -> tuple[bytes, str]:
+    """Encoded bytes and the encoding string to declare."""
+    return (encode_json(msg), JSON_ENCODING) if want_json else (encode(msg), MSGPACK_ENCODING)
+
+
+def is_json(payload: bytes) -> bool:
+    """The contract's rule: a payload whose first non-blank byte is ``{`` is JSON."""
+    return payload.lstrip()[:1] == b"{"
+
+
+def loads(payload: bytes | bytearray | memoryview) -> object:
+    """Parse bytes into a plain object (MessagePack, or JSON by the first-byte rule)."""
+    data = bytes(payload)
+    if len(data) > MAX_PAYLOAD_BYTES:
+        raise MessageError(f"payload of {len(data)} bytes exceeds {MAX_PAYLOAD_BYTES}", "too_large")
+    if not data:
+        raise MessageError("empty payload", "malformed")
+    if is_json(data):
+        try:
+            return json.loads(data)
+        except (ValueError, UnicodeDecodeError) as e:
+            raise MessageError(f"malformed JSON: {e}", "malformed") from None
+    try:
+        return msgpack.unpackb(data, raw=False, strict_map_key=True)
+    except Exception as e:  # msgpack raises many types (ExtraData, FormatError, ValueError, ...)
+        raise MessageError(f"malformed MessagePack: {type(e).__name__}: {e}", "malformed") from None
+
+
+def decode(cls: type[M], payload: bytes | bytearray | memoryview) -> M:
+    """Bytes -> validated message of type ``cls``; raises MessageError on anything wrong."""
+    obj = loads(payload)
+    try:
+        return cls.from_wire(obj)
+    except MessageError:
+        raise
+    except Exception as e:  # a validator bug must still surface as the one error type
+        raise MessageError(f"{cls.KIND}: {type(e).__name__}: {e}") from None
+
+
+def stream_types(hand: str = keys.DEFAULT_HAND) -> dict[str, type[Message]]:
+    """The message type published on each streaming (put) key of one hand."""
+    return {
+        keys.cmd_joints(hand): JointCommand,
+        keys.state_rollers(hand): RollerState,
+        keys.state_object_pose(hand): ObjectPose,
+        keys.state_object_pose_truth(hand): ObjectPose,
+        keys.event_manipulate(hand): ProgressEvent,
+        keys.event_plan(hand): PlanEvent,
+    }
+
+
+def stream_type_for(key: str, hand: str = keys.DEFAULT_HAND) -> type[Message] | None:
+    """Message type of a put key, including the per-service ``event/<service>/log`` keys."""
+    t = stream_types(hand).get(key)
+    if t is not None:
+        return t
+    parts = key.split("/")
+    if len(parts) == 5 and parts[:3] == [keys.PREFIX, hand, "event"] and parts[4] == "log":
+        return LogEvent
+    return None

@@ -1,0 +1,291 @@
+"""Service runtime shared by every service.
+
+A :class:`ServiceNode` owns one Zenoh session and everything declared on it: the liveliness
+token ``rg/<hand>/alive/<service>``, subscribers, queryables and publishers. Leaving its
+``with`` block undeclares all of them (newest first), then the token, then closes the
+session: a Zenoh process with a callback still declared never exits.
+
+:func:`run_service` is the common ``__main__``: it configures logging once, turns SIGINT and
+SIGTERM into a normal stop, opens the node and runs the service's setup and loop.
+"""
+
+from __future__ import annotations
+
+import argparse
+import logging
+import queue
+import signal
+import sys
+import threading
+import time
+from collections.abc import Callable
+from typing import TypeVar
+
+import zenoh
+
+from . import codec, keys
+from .errors import MessageError
+from .latest import Latest
+from .messages import ErrorReply, LogEvent, Message
+from .zconfig import add_zenoh_args, config_from_args
+
+log = logging.getLogger("rg")
+M = TypeVar("M", bound=Message)
+
+_LOGGING_CONFIGURED = False
+DECODE_WARN_INTERVAL_S = 5.0
+"""At most one 'bad payload' log line per key per interval (a flood must not flood logs)."""
+QUERY_POLL_S = 0.1
+
+
+def configure_logging(service: str, level: str = "INFO") -> None:
+    """Configure the root logger once per process (later calls only change the level)."""
+    global _LOGGING_CONFIGURED
+    root = logging.getLogger()
+    root.setLevel(level.upper())
+    if _LOGGING_CONFIGURED:
+        return
+    handler = logging.StreamHandler(sys.stderr)
+    handler.setFormatter(logging.Formatter(f"%(asctime)s %(levelname)s [{service}] %(name)s: %(message)s"))
+    root.addHandler(handler)
+    zenoh.init_log_from_env_or("error")
+    _LOGGING_CONFIGURED = True
+
+
+class _RateLimitedWarning:
+    def __init__(self, interval_s: float = DECODE_WARN_INTERVAL_S):
+        self.interval_s = interval_s
+        self._last: dict[str, float] = {}
+        self.suppressed = 0
+
+    def __call__(self, key: str, text: str) -> None:
+        now = time.monotonic()
+        if now - self._last.get(key, -1e9) >= self.interval_s:
+            self._last[key] = now
+            extra = f" (+{self.suppressed} suppressed)" if self.suppressed else ""
+            self.suppressed = 0
+            log.warning("%s: %s%s", key, text, extra)
+        else:
+            self.suppressed += 1
+
+
+class TypedPublisher:
+    """A Zenoh publisher that encodes typed messages."""
+
+    def __init__(self, pub: zenoh.Publisher):
+        self._pub = pub
+
+    def put(self, msg: Message) -> None:
+        self._pub.put(codec.encode(msg), encoding=codec.MSGPACK_ENCODING)
+
+
+class ServiceNode:
+    """One service's Zenoh presence; use as a context manager."""
+
+    def __init__(self, service: str, hand: str, config: zenoh.Config):
+        self.service = service
+        self.hand = hand
+        self.config = config
+        self.stop_event = threading.Event()
+        self.session: zenoh.Session | None = None
+        self._declared: list = []
+        self._threads: list[threading.Thread] = []
+        self._token = None
+        self._warn = _RateLimitedWarning()
+        self.decode_errors = 0
+        self._log_pub: TypedPublisher | None = None
+
+    # -------------------------------------------------------------- lifecycle
+    def __enter__(self) -> "ServiceNode":
+        self.session = zenoh.open(self.config)
+        self._token = self.session.liveliness().declare_token(keys.alive(self.service, self.hand))
+        log.info("%s up as %s", self.service, keys.alive(self.service, self.hand))
+        return self
+
+    def __exit__(self, *exc) -> None:
+        self.close()
+
+    def close(self) -> None:
+        self.stop_event.set()
+        for t in self._threads:
+            t.join(timeout=1.0)
+        for ent in reversed(self._declared):
+            try:
+                ent.undeclare()
+            except Exception:  # already gone with the session
+                pass
+        self._declared.clear()
+        if self._token is not None:
+            try:
+                self._token.undeclare()
+            except Exception:
+                pass
+            self._token = None
+        if self.session is not None:
+            self.session.close()
+            self.session = None
+        log.info("%s stopped", self.service)
+
+    def wait(self, timeout_s: float | None = None) -> bool:
+        """Block until stop is requested (True) or the timeout passes (False)."""
+        return self.stop_event.wait(timeout_s)
+
+    @property
+    def stopping(self) -> bool:
+        return self.stop_event.is_set()
+
+    # -------------------------------------------------------------- declarations
+    def _keep(self, ent):
+        self._declared.append(ent)
+        return ent
+
+    def publisher(self, key: str, express: bool = False) -> TypedPublisher:
+        assert self.session is not None
+        return TypedPublisher(self._keep(self.session.declare_publisher(key, express=express)))
+
+    def subscribe(self, key: str, cls: type[M], on_message: Callable[[M, str], None]) -> None:
+        """Decode each sample as ``cls`` and hand it to ``on_message(msg, key)``.
+
+        A payload that fails to decode is counted and logged (rate-limited), never raised
+        into Zenoh's receive thread. ``on_message`` must be quick.
+        """
+        assert self.session is not None
+
+        def cb(sample: zenoh.Sample) -> None:
+            k = str(sample.key_expr)
+            if sample.kind != zenoh.SampleKind.PUT:
+                return
+            try:
+                msg = codec.decode(cls, sample.payload.to_bytes())
+            except MessageError as e:
+                self.decode_errors += 1
+                self._warn(k, f"rejected {cls.KIND}: {e}")
+                return
+            try:
+                on_message(msg, k)
+            except Exception:
+                log.exception("handler for %s failed", k)
+
+        self._keep(self.session.declare_subscriber(key, cb))
+
+    def subscribe_latest(self, key: str, cls: type[M], latest: Latest[M] | None = None) -> Latest[M]:
+        """Keep only the newest valid message of ``key``."""
+        holder: Latest[M] = latest if latest is not None else Latest()
+        self.subscribe(key, cls, lambda msg, _k: holder.put(msg))
+        return holder
+
+    def serve(self, key: str, request_cls: type[M], handler: Callable[[M], Message], workers: int = 1) -> None:
+        """Answer queries on ``key``: decode ``request_cls``, call ``handler`` on a worker thread.
+
+        Queries are queued (never dropped) and served by ``workers`` threads in arrival order.
+        A :class:`MessageError` from decoding or from the handler becomes ``reply_err`` with
+        ``{"error", "detail"}``; any other exception becomes ``internal_error``. The reply is
+        JSON when the request was JSON-encoded or asks ``?fmt=json``.
+        """
+        assert self.session is not None
+        q: queue.Queue = queue.Queue()
+        self._keep(self.session.declare_queryable(key, q.put))
+        for i in range(workers):
+            t = threading.Thread(target=self._query_worker, args=(key, q, request_cls, handler), name=f"{self.service}-q{i}", daemon=True)
+            t.start()
+            self._threads.append(t)
+
+    def _query_worker(self, key, q: queue.Queue, request_cls, handler) -> None:
+        while not self.stop_event.is_set():
+            try:
+                query = q.get(timeout=QUERY_POLL_S)
+            except queue.Empty:
+                continue
+            with query:
+                answer_query(query, key, request_cls, handler)
+
+    def log_event(self, level: str, text: str) -> None:
+        """Log locally and publish a LogEvent on ``event/<service>/log`` for the recorder."""
+        getattr(log, level)(text)
+        if self.session is None:
+            return
+        if self._log_pub is None:
+            self._log_pub = self.publisher(keys.event_log(self.service, self.hand))
+        self._log_pub.put(LogEvent(time.time(), level, text))
+
+    def spawn(self, target: Callable[[], None], name: str) -> threading.Thread:
+        """Run ``target`` on a daemon thread joined at close (it should watch ``stopping``)."""
+        t = threading.Thread(target=target, name=f"{self.service}-{name}", daemon=True)
+        t.start()
+        self._threads.append(t)
+        return t
+
+
+def wants_json(query: zenoh.Query, payload: bytes | None) -> bool:
+    if query.parameters.get("fmt") == "json":
+        return True
+    enc = query.encoding
+    if enc is not None and str(enc).startswith(codec.JSON_ENCODING):
+        return True
+    return bool(payload) and codec.is_json(payload)
+
+
+def answer_query(query: zenoh.Query, key: str, request_cls: type[M], handler: Callable[[M], Message]) -> None:
+    """Decode, handle and reply to one query; never raises."""
+    payload = query.payload.to_bytes() if query.payload is not None else b""
+    as_json = wants_json(query, payload)
+    try:
+        request = codec.decode(request_cls, payload)
+        reply = handler(request)
+        data, enc = codec.encode_as(reply, as_json)
+        query.reply(key, data, encoding=enc)
+        return
+    except MessageError as e:
+        err = ErrorReply.of(e)
+        log.warning("%s: rejected request: %s", key, e)
+    except Exception as e:  # the service survives any handler bug
+        log.exception("%s: handler failed", key)
+        err = ErrorReply("internal_error", f"{type(e).__name__}: {e}")
+    data, enc = codec.encode_as(err, as_json)
+    try:
+        query.reply_err(data, encoding=enc)
+    except Exception:
+        log.exception("%s: could not send the error reply", key)
+
+
+# ------------------------------------------------------------------ process entry
+def install_stop_signals(stop_event: threading.Event) -> None:
+    """SIGINT and SIGTERM set ``stop_event`` (the main loop then leaves normally)."""
+
+    def handler(signum, _frame):
+        log.info("received %s, stopping", signal.Signals(signum).name)
+        stop_event.set()
+
+    signal.signal(signal.SIGINT, handler)
+    signal.signal(signal.SIGTERM, handler)
+
+
+def service_arg_parser(service: str, description: str) -> argparse.ArgumentParser:
+    p = argparse.ArgumentParser(prog=f"rg-{service.replace('_', '-')}", description=description)
+    p.add_argument("--hand", default=keys.DEFAULT_HAND, help="hand id: keys are rg/<hand>/... (default: %(default)s)")
+    p.add_argument("--log-level", default="INFO", help="logging level (default: %(default)s)")
+    add_zenoh_args(p)
+    return p
+
+
+def run_service(service: str, args: argparse.Namespace, body: Callable[[ServiceNode], None]) -> int:
+    """Common main: logging, signals, node lifecycle. ``body(node)`` declares and runs.
+
+    ``body`` should return when ``node.stopping`` (or call ``node.wait()``); the node is
+    closed afterwards in any case. Returns the process exit code.
+    """
+    configure_logging(service, args.log_level)
+    stop = threading.Event()
+    install_stop_signals(stop)
+    try:
+        node = ServiceNode(service, args.hand, config_from_args(args))
+        node.stop_event = stop
+        with node:
+            body(node)
+            node.wait()
+    except zenoh.ZError as e:
+        log.error("zenoh: %s", e)
+        return 2
+    except KeyboardInterrupt:
+        pass
+    return 0
