@@ -1,0 +1,80 @@
+"""Fixed example messages, one per type, with their wire maps written out by hand.
+
+The hand-written maps are the independent statement of the wire format; the golden files in
+tests/golden/ pin the exact bytes.
+"""
+
+from __future__ import annotations
+
+import numpy as np
+
+from rg_common import messages as m
+from rg_common.geometry import Pose
+from rg_common.hand import JOINT_NAMES
+
+H = 0.7071067811865476  # cos(45 deg)
+POSE = Pose((0.001, -0.002, 0.003), (H, 0.0, 0.0, H))
+POSE_MAP = {"pos_m": [0.001, -0.002, 0.003], "quat_wxyz": [H, 0.0, 0.0, H]}
+IDENT = Pose((0.0, 0.0, 0.0), (1.0, 0.0, 0.0, 0.0))
+IDENT_MAP = {"pos_m": [0.0, 0.0, 0.0], "quat_wxyz": [1.0, 0.0, 0.0, 0.0]}
+POS12 = tuple(0.01 * i for i in range(12))
+VEL12 = tuple(-0.5 * i for i in range(12))
+POINTS = np.array([[0.001 * i, -0.001 * i, 0.0005 * i] for i in range(64)])
+
+EXAMPLES: dict[str, tuple[m.Message, dict]] = {
+    "RollerState": (
+        m.RollerState(1700000000.5, POS12, VEL12),
+        {"schema": 1, "stamp_s": 1700000000.5, "names": list(JOINT_NAMES), "position": list(POS12), "velocity": list(VEL12)},
+    ),
+    "JointCommand": (
+        m.JointCommand(1700000000.25, ("A_pivot", "D_base"), (0.5, 0.01)),
+        {"schema": 1, "stamp_s": 1700000000.25, "names": ["A_pivot", "D_base"], "position": [0.5, 0.01]},
+    ),
+    "ObjectPose": (
+        m.ObjectPose(1700000001.0, POSE, "sim_truth"),
+        {"schema": 1, "stamp_s": 1700000001.0, "pose": POSE_MAP, "source": "sim_truth"},
+    ),
+    "PlanRequest": (
+        m.PlanRequest(IDENT, POSE, object="cube", seed=3, max_iterations=200, timeout_s=2.0),
+        {"schema": 1, "start": IDENT_MAP, "goal": POSE_MAP, "seed": 3, "max_iterations": 200, "timeout_s": 2.0, "object": "cube"},
+    ),
+    "PlanReply": (
+        m.PlanReply(True, (IDENT, POSE), (0.9,), 12, 40, 0.25),
+        {"schema": 1, "found": True, "waypoints": [IDENT_MAP, POSE_MAP], "scores": [0.9], "iterations": 12, "nodes": 40, "planning_time_s": 0.25},
+    ),
+    "ManipulateRequest": (
+        m.ManipulateRequest("mug", POSE, use_planner=False, timeout_s=30.0),
+        {"schema": 1, "object": "mug", "goal": POSE_MAP, "use_planner": False, "timeout_s": 30.0},
+    ),
+    "ManipulateReply": (
+        m.ManipulateReply(True, "reached", POSE, 0.004, 0.03, 321, (IDENT, POSE)),
+        {"schema": 1, "success": True, "reason": "reached", "final": POSE_MAP, "pos_error_m": 0.004, "orientation_error": 0.03,
+         "steps": 321, "waypoints": [IDENT_MAP, POSE_MAP]},
+    ),
+    "ResetRequest": (
+        m.ResetRequest("cube", IDENT, seed=7),
+        {"schema": 1, "object": "cube", "pose": IDENT_MAP, "seed": 7},
+    ),
+    "ResetReply": (
+        m.ResetReply(True, POSE),
+        {"schema": 1, "ok": True, "pose": POSE_MAP},
+    ),
+    "ErrorReply": (
+        m.ErrorReply("bad_quaternion", "goal.quat_wxyz: norm 0"),
+        {"schema": 1, "error": "bad_quaternion", "detail": "goal.quat_wxyz: norm 0"},
+    ),
+    "ProgressEvent": (
+        m.ProgressEvent(1700000002.0, "waypoint", 1, 3, 0.002, 0.01, 100, ""),
+        {"schema": 1, "stamp_s": 1700000002.0, "phase": "waypoint", "waypoint_index": 1, "waypoint_count": 3, "pos_error_m": 0.002,
+         "orientation_error": 0.01, "steps": 100, "detail": ""},
+    ),
+    "PlanEvent": (
+        m.PlanEvent(1700000003.0, True, (IDENT, POSE), ((0.0, 0.0, 0.0), (0.001, -0.002, 0.003)), (-1, 0)),
+        {"schema": 1, "stamp_s": 1700000003.0, "found": True, "waypoints": [IDENT_MAP, POSE_MAP],
+         "tree_pos_m": [[0.0, 0.0, 0.0], [0.001, -0.002, 0.003]], "tree_parent": [-1, 0]},
+    ),
+    "LogEvent": (
+        m.LogEvent(1700000004.0, "warning", "holding: state is 0.3 s old"),
+        {"schema": 1, "stamp_s": 1700000004.0, "level": "warning", "text": "holding: state is 0.3 s old"},
+    ),
+}
