@@ -1,0 +1,237 @@
+"""Start the local stack as separate processes, watch their liveliness, stop them cleanly.
+
+Policy: nothing is restarted. When any process exits on its own, the launcher says which one
+and with what code, stops all the others and exits non-zero (like honcho). SIGINT/SIGTERM
+stop every process: services first, then the recorder, the router last (SIGTERM, then
+SIGKILL after a grace period).
+"""
+
+from __future__ import annotations
+
+import logging
+import os
+import signal
+import subprocess
+import sys
+import threading
+import time
+from collections.abc import Callable, Sequence
+from dataclasses import dataclass, field
+
+import zenoh
+
+from rg_common import keys
+from rg_common.zconfig import make_config
+
+log = logging.getLogger("rg.up")
+
+ROUTER = "router"
+RECORDER = "recorder"
+STOP_GRACE_S = 2.5
+"""SIGTERM -> SIGKILL delay per process group (services must stop within 2 s)."""
+POLL_S = 0.05
+
+
+@dataclass(frozen=True)
+class ProcessSpec:
+    name: str
+    """Service name; also the liveliness name ``rg/<hand>/alive/<name>`` (router: none)."""
+    argv: tuple[str, ...]
+    has_token: bool = True
+
+
+SERVICE_MODULES = {
+    "sim": "rg_sim",
+    "hand_io": "rg_hand_io",
+    "tracker": "rg_tracker",
+    "controller": "rg_controller",
+    "planner": "rg_planner",
+    RECORDER: "rg_recorder",
+}
+BACKEND_SERVICES = {
+    "sim": ("sim", "controller", "planner"),
+    "hardware": ("hand_io", "tracker", "controller", "planner"),
+}
+
+
+@dataclass
+class StackPlan:
+    hand: str
+    endpoint: str
+    processes: list[ProcessSpec] = field(default_factory=list)
+
+    @property
+    def names(self) -> list[str]:
+        return [p.name for p in self.processes]
+
+
+def plan_stack(
+    hand: str = keys.DEFAULT_HAND,
+    backend: str = "sim",
+    only: Sequence[str] | None = None,
+    record: str | None = None,
+    endpoint: str = "tcp/127.0.0.1:7447",
+    extra_args: dict[str, Sequence[str]] | None = None,
+    python: str = sys.executable,
+) -> StackPlan:
+    """Which processes ``rg up`` starts, with their command lines (pure)."""
+    if backend not in BACKEND_SERVICES:
+        raise ValueError(f"unknown backend {backend!r}; use one of {sorted(BACKEND_SERVICES)}")
+    if only:
+        unknown = [n for n in only if n not in SERVICE_MODULES]
+        if unknown:
+            raise ValueError(f"unknown service(s) {unknown}; known: {sorted(SERVICE_MODULES)}")
+        services = list(dict.fromkeys(only))
+    else:
+        services = list(BACKEND_SERVICES[backend])
+        if record is not None:
+            services.append(RECORDER)
+    extra_args = extra_args or {}
+    plan = StackPlan(hand, endpoint)
+    plan.processes.append(ProcessSpec(ROUTER, (python, "-m", "rg_stack.router", "--listen", endpoint), has_token=False))
+    # recorder first so that it sees the others arrive
+    for name in sorted(services, key=lambda n: n != RECORDER):
+        argv = [python, "-m", SERVICE_MODULES[name], "--hand", hand, "--connect", endpoint]
+        if name == RECORDER and record is not None:
+            argv += ["--out", record]
+        argv += list(extra_args.get(name, ()))
+        plan.processes.append(ProcessSpec(name, tuple(argv)))
+    return plan
+
+
+class Stack:
+    """Runs a :class:`StackPlan`; ``with Stack(plan) as s: s.wait_alive(); s.supervise()``."""
+
+    def __init__(self, plan: StackPlan, echo: Callable[[str], None] = print, env: dict | None = None):
+        self.plan = plan
+        self.echo = echo
+        self.env = env
+        self.procs: dict[str, subprocess.Popen] = {}
+        self.alive: set[str] = set()
+        self._alive_lock = threading.Lock()
+        self._session: zenoh.Session | None = None
+        self._sub = None
+        self.stop_event = threading.Event()
+
+    # ------------------------------------------------------------------ lifecycle
+    def __enter__(self) -> "Stack":
+        try:
+            self.start()
+        except BaseException:
+            self.stop()
+            raise
+        return self
+
+    def __exit__(self, *exc) -> None:
+        self.stop()
+
+    def _spawn(self, spec: ProcessSpec) -> None:
+        # own process group: a Ctrl-C in the terminal reaches the launcher only, which then
+        # stops the children in order
+        self.procs[spec.name] = subprocess.Popen(spec.argv, env=self.env, start_new_session=True)
+        self.echo(f"started {spec.name} (pid {self.procs[spec.name].pid})")
+
+    def start(self) -> None:
+        router, *rest = self.plan.processes
+        self._spawn(router)
+        self._session = self._open_watcher()
+        self._sub = self._session.liveliness().declare_subscriber(keys.alive_all(self.plan.hand), self._on_alive, history=True)
+        for spec in rest:
+            self._spawn(spec)
+
+    def _open_watcher(self) -> zenoh.Session:
+        deadline = time.monotonic() + 10.0
+        while True:
+            self._check_exits()
+            try:
+                return zenoh.open(make_config(connect=[self.plan.endpoint]))
+            except zenoh.ZError:
+                if time.monotonic() > deadline:
+                    raise RuntimeError(f"router at {self.plan.endpoint} did not come up") from None
+                time.sleep(0.2)
+
+    def _on_alive(self, sample: zenoh.Sample) -> None:
+        name = keys.service_of_alive_key(str(sample.key_expr))
+        with self._alive_lock:
+            if sample.kind == zenoh.SampleKind.PUT:
+                self.alive.add(name)
+                self.echo(f"alive: {name}")
+            else:
+                self.alive.discard(name)
+                self.echo(f"gone: {name}")
+
+    def expected_tokens(self) -> set[str]:
+        return {p.name for p in self.plan.processes if p.has_token}
+
+    def wait_alive(self, timeout_s: float = 60.0) -> bool:
+        """Wait for every started service's liveliness token; False on timeout."""
+        deadline = time.monotonic() + timeout_s
+        want = self.expected_tokens()
+        while time.monotonic() < deadline and not self.stop_event.is_set():
+            self._check_exits()
+            with self._alive_lock:
+                if want <= self.alive:
+                    return True
+            time.sleep(POLL_S)
+        with self._alive_lock:
+            missing = sorted(want - self.alive)
+        if missing:
+            self.echo(f"not alive after {timeout_s:.0f} s: {', '.join(missing)}")
+        return not missing
+
+    def _check_exits(self) -> None:
+        for name, proc in self.procs.items():
+            code = proc.poll()
+            if code is not None:
+                raise ProcessExited(name, code)
+
+    def supervise(self) -> None:
+        """Block until stop is requested; raise ProcessExited when a child ends on its own."""
+        while not self.stop_event.wait(POLL_S):
+            self._check_exits()
+
+    def stop(self) -> None:
+        self.stop_event.set()
+        if self._sub is not None:
+            self._sub.undeclare()
+            self._sub = None
+        if self._session is not None:
+            self._session.close()
+            self._session = None
+        # services (together) first, the router last
+        names = list(self.procs)
+        services = [(n, self.procs[n]) for n in names if n != ROUTER]
+        stop_processes(services, self.echo)
+        stop_processes([(n, self.procs[n]) for n in names if n == ROUTER], self.echo)
+        self.procs.clear()
+
+
+class ProcessExited(RuntimeError):
+    def __init__(self, name: str, code: int):
+        super().__init__(f"{name} exited with code {code}; stopping the stack (nothing is restarted)")
+        self.name = name
+        self.code = code
+
+
+def _signal_group(proc: subprocess.Popen, sig: int) -> None:
+    try:
+        os.killpg(proc.pid, sig)
+    except (ProcessLookupError, PermissionError):
+        pass
+
+
+def stop_processes(procs: list[tuple[str, subprocess.Popen]], echo: Callable[[str], None], grace_s: float = STOP_GRACE_S) -> None:
+    """SIGTERM every process group at once, SIGKILL what is left after ``grace_s``."""
+    for _, proc in procs:
+        if proc.poll() is None:
+            _signal_group(proc, signal.SIGTERM)
+    deadline = time.monotonic() + grace_s
+    for name, proc in procs:
+        try:
+            proc.wait(timeout=max(0.0, deadline - time.monotonic()))
+        except subprocess.TimeoutExpired:
+            echo(f"{name} ignored SIGTERM for {grace_s} s: killing it")
+            _signal_group(proc, signal.SIGKILL)
+            proc.wait()
+        _signal_group(proc, signal.SIGKILL)  # reap anything the leader left in its group
+        echo(f"stopped {name} (code {proc.returncode})")

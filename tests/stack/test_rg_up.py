@@ -1,0 +1,72 @@
+"""``rg up`` as a user runs it: real processes, the default router port, an outside client."""
+
+from __future__ import annotations
+
+import os
+import re
+import subprocess
+import sys
+import time
+
+from rg_stack.launcher import plan_stack
+from tests.zenoh_helpers import CLIENTS, python_module, spawn, stop, wait_for
+
+DEFAULT_EP = "tcp/127.0.0.1:7447"
+
+
+def _pid_alive(pid: int) -> bool:
+    try:
+        os.kill(pid, 0)
+    except ProcessLookupError:
+        return False
+    # a zombie is gone for our purposes
+    try:
+        with open(f"/proc/{pid}/stat") as f:
+            return f.read().split(")")[-1].split()[0] != "Z"
+    except FileNotFoundError:
+        return False
+
+
+def test_rg_up_tokens_seen_by_outside_client_and_sigterm_leaves_nothing_behind():
+    up = spawn(python_module("rg_stack", "up", "--only", "tracker"))
+    lines: list[str] = []
+    try:
+        deadline = time.monotonic() + 60
+        while time.monotonic() < deadline:
+            line = up.stdout.readline()
+            if not line:
+                break
+            lines.append(line)
+            if "all services alive" in line:
+                break
+        assert any("all services alive" in ln for ln in lines), "".join(lines)
+        pids = [int(p) for p in re.findall(r"\(pid (\d+)\)", "".join(lines))]
+        assert len(pids) == 2  # router + tracker
+        out = subprocess.run([sys.executable, str(CLIENTS / "plain_client.py"), DEFAULT_EP, "tokens", "rg/rg3/alive/*"],
+                             capture_output=True, text=True, timeout=30)
+        assert "rg/rg3/alive/tracker" in out.stdout.split(), out
+        t0 = time.monotonic()
+        code = stop(up, timeout_s=5.0)
+        assert code == 0, "".join(lines) + up.stdout.read()
+        assert wait_for(lambda: not any(_pid_alive(p) for p in pids), max(0.0, 5.0 - (time.monotonic() - t0)))
+        assert time.monotonic() - t0 < 5.0
+    finally:
+        stop(up)
+
+
+def test_rg_up_stops_everything_when_a_service_dies():
+    # hand_io refuses to start (no hardware bridge yet): the stack must stop, not restart it
+    up = subprocess.run(python_module("rg_stack", "up", "--only", "hand_io", "--listen", "tcp/127.0.0.1:17447"),
+                        capture_output=True, text=True, timeout=60)
+    assert up.returncode == 1
+    assert "hand_io exited with code 3" in up.stderr
+
+
+def test_stack_plan():
+    plan = plan_stack(backend="sim", record="x.rrd", endpoint=DEFAULT_EP, python="py")
+    assert plan.names == ["router", "recorder", "sim", "controller", "planner"]
+    rec = plan.processes[1]
+    assert rec.argv[-2:] == ("--out", "x.rrd")
+    assert all("--connect" in p.argv for p in plan.processes[1:])
+    assert plan_stack(only=["sim"], python="py").names == ["router", "sim"]
+    assert plan_stack(backend="hardware", python="py").names == ["router", "hand_io", "tracker", "controller", "planner"]
