@@ -1,0 +1,187 @@
+"""The pure mapping from (key, payload) to Rerun operations."""
+
+from __future__ import annotations
+
+import math
+
+import msgpack
+import numpy as np
+import pytest
+import rerun as rr
+
+from rg_common import codec, keys
+from rg_common import messages as m
+from rg_common.geometry import Pose
+from rg_common.hand import JOINT_NAMES
+from rg_common.objects import OBJECTS
+from rg_recorder.core import (
+    DEFAULT_BOX_SIZE_M,
+    LogOp,
+    Mapper,
+    ScalarOp,
+    Status,
+    entity_path,
+    message_ops,
+    preview,
+)
+
+HAND = "rg3"
+T0 = 1_700_000_000.0
+H = math.sqrt(0.5)
+POSE = Pose((0.001, -0.002, 0.003), (H, 0.0, 0.0, H))
+
+
+def scalars(ops) -> dict[str, float]:
+    return {o.path: o.value for o in ops if isinstance(o, ScalarOp)}
+
+
+def logs(ops) -> dict[str, LogOp]:
+    return {o.path: o for o in ops if isinstance(o, LogOp)}
+
+
+def archetype(op: LogOp, cls):
+    found = [a for a in op.archetypes if isinstance(a, cls)]
+    assert len(found) == 1, op
+    return found[0]
+
+
+def text_of(op: LogOp) -> tuple[str, str]:
+    t = archetype(op, rr.TextLog)
+    return str(t.text.as_arrow_array()[0]), str(t.level.as_arrow_array()[0])
+
+
+def test_entity_path_mirrors_key():
+    assert entity_path("rg/rg3/state/rollers") == "/rg/rg3/state/rollers"
+    assert entity_path("rg/rg3/state/rollers", "position", "A_base") == "/rg/rg3/state/rollers/position/A_base"
+    assert entity_path("rg/rg3/odd key:x") == "/rg/rg3/odd\\ key\\:x"
+
+
+def test_roller_state_one_series_per_joint_and_field():
+    pos = tuple(0.01 * i for i in range(12))
+    vel = tuple(-0.1 * i for i in range(12))
+    eff = tuple(0.5 * i for i in range(12))
+    key = keys.state_rollers(HAND)
+    s = scalars(message_ops(key, m.RollerState(T0, pos, vel, eff)))
+    assert len(s) == 36
+    for i, name in enumerate(JOINT_NAMES):
+        assert s[f"/{key}/position/{name}"] == pytest.approx(pos[i])
+        assert s[f"/{key}/velocity/{name}"] == pytest.approx(vel[i])
+        assert s[f"/{key}/effort/{name}"] == pytest.approx(eff[i])
+    assert len(scalars(message_ops(key, m.RollerState(T0, pos, vel)))) == 24
+
+
+def test_joint_command_subset():
+    key = keys.cmd_joints(HAND)
+    s = scalars(message_ops(key, m.JointCommand(T0, ("A_pivot", "D_base"), (0.5, 0.01))))
+    assert s == {f"/{key}/position/A_pivot": 0.5, f"/{key}/position/D_base": 0.01}
+
+
+def test_object_pose_transform_quaternion_is_xyzw_and_box():
+    key = keys.state_object_pose(HAND)
+    ops = message_ops(key, m.ObjectPose(T0, POSE, "tracker"))
+    lg = logs(ops)
+    tf = archetype(lg[f"/{key}"], rr.Transform3D)
+    q = tf.quaternion.as_arrow_array().to_pylist()[0]
+    assert q == pytest.approx([0.0, 0.0, H, H])  # wxyz (H, 0, 0, H) -> xyzw (0, 0, H, H)
+    t = tf.translation.as_arrow_array().to_pylist()[0]
+    assert t == pytest.approx(POSE.pos_m)
+    box = archetype(lg[f"/{key}/box"], rr.Boxes3D)
+    assert box.half_sizes.as_arrow_array().to_pylist()[0] == pytest.approx([s / 2 for s in DEFAULT_BOX_SIZE_M])
+    s = scalars(ops)
+    assert [s[f"/{key}/pos_m/{a}"] for a in "xyz"] == pytest.approx(POSE.pos_m)
+    assert f"/{key}/box" not in logs(message_ops(key, m.ObjectPose(T0, POSE), box_size_m=None))
+
+
+def test_mapper_box_size_from_object_and_only_on_change():
+    key = keys.state_object_pose(HAND)
+    mp = Mapper(HAND)
+    wire = m.ObjectPose(T0, POSE, "sim").to_wire()
+    first = mp.map_sample(key, codec.encode(m.ObjectPose(T0, POSE, "sim")), T0 + 1)
+    lg = logs(first.ops)
+    assert f"/{key}/box" in lg and any(o.static for o in logs(first.ops).values())  # static axes once
+    again = mp.map_sample(key, codec.encode(m.ObjectPose(T0 + 0.1, POSE, "sim")), T0 + 1)
+    assert f"/{key}/box" not in logs(again.ops) and not any(o.static for o in logs(again.ops).values())
+    # an extra "object" field (allowed by the contract) names the object: the box changes
+    mug = msgpack.packb({**wire, "object": "mug"})
+    changed = logs(mp.map_sample(key, mug, T0 + 2).ops)
+    half = archetype(changed[f"/{key}/box"], rr.Boxes3D).half_sizes.as_arrow_array().to_pylist()[0]
+    assert half == pytest.approx([s / 2 for s in OBJECTS["mug"].size_m])
+    assert Mapper(HAND, default_object="rectangular")._box_sizes == {}
+    mp2 = Mapper(HAND, default_object="rectangular")
+    r = logs(mp2.map_sample(key, codec.encode(m.ObjectPose(T0, POSE, "tracker")), T0).ops)
+    half = archetype(r[f"/{key}/box"], rr.Boxes3D).half_sizes.as_arrow_array().to_pylist()[0]
+    assert half == pytest.approx([s / 2 for s in OBJECTS["rectangular"].size_m])
+
+
+def test_stamp_and_arrival():
+    mp = Mapper(HAND)
+    r = mp.map_sample(keys.state_rollers(HAND), codec.encode(m.RollerState(T0 + 0.25, (0.0,) * 12, (0.0,) * 12)), T0 + 3)
+    assert r.status is Status.OK and r.stamp_s == T0 + 0.25 and r.arrival_s == T0 + 3
+
+
+def test_progress_and_log_events():
+    key = keys.event_manipulate(HAND)
+    ops = message_ops(key, m.ProgressEvent(T0, "waypoint", 2, 5, 0.003, 0.1, 120, "ok"))
+    text, level = text_of(logs(ops)[f"/{key}"])
+    assert "waypoint 2/5" in text and level == "INFO"
+    assert scalars(ops) == {f"/{key}/pos_error_m": 0.003, f"/{key}/orientation_error": 0.1, f"/{key}/waypoint_index": 2.0}
+    lkey = keys.event_log("controller", HAND)
+    text, level = text_of(logs(message_ops(lkey, m.LogEvent(T0, "warning", "holding: stale state")))[f"/{lkey}"])
+    assert (text, level) == ("holding: stale state", "WARN")
+    # LogEvent keys of any service are recognised
+    r = Mapper(HAND).map_sample(keys.event_log("sim", HAND), codec.encode(m.LogEvent(T0, "error", "boom")), T0 + 1)
+    assert r.status is Status.OK and r.stamp_s == T0
+
+
+def test_plan_event_tree_and_path():
+    key = keys.event_plan(HAND)
+    tree = ((0.0, 0.0, 0.0), (0.01, 0.0, 0.0), (0.01, 0.01, 0.0))
+    ev = m.PlanEvent(T0, True, (Pose.identity(), POSE), tree, (-1, 0, 1))
+    lg = logs(message_ops(key, ev))
+    nodes = archetype(lg[f"/{key}/tree/nodes"], rr.Points3D).positions.as_arrow_array().to_pylist()
+    assert np.allclose(nodes, tree)
+    edges = archetype(lg[f"/{key}/tree/edges"], rr.LineStrips3D).strips.as_arrow_array().to_pylist()
+    assert len(edges) == 2 and np.allclose(edges[1], [tree[1], tree[2]])
+    path = archetype(lg[f"/{key}/path"], rr.LineStrips3D).strips.as_arrow_array().to_pylist()
+    assert np.allclose(path[0], [(0, 0, 0), POSE.pos_m])
+    assert "found" in text_of(lg[f"/{key}"])[0]
+
+
+@pytest.mark.parametrize("payload, status, needle", [
+    (b"\xc1\xff\x00garbage", Status.INVALID, "c1 ff 00"),                      # not MessagePack
+    (msgpack.packb({"stamp_s": 1.0, "names": ["x"]}), Status.INVALID, "names"),  # wrong shape
+    (b"", Status.INVALID, "empty"),
+])
+def test_invalid_payload_on_known_key_is_text(payload, status, needle):
+    mp = Mapper(HAND)
+    key = keys.state_rollers(HAND)
+    r = mp.map_sample(key, payload, T0 + 5)
+    assert r.status is status and r.stamp_s == T0 + 5
+    (op,) = r.ops
+    text, level = text_of(op)
+    assert op.path == f"/{key}" and level == "ERROR" and needle in text and key in text
+    assert mp.counts[Status.INVALID] == 1
+
+
+def test_unknown_key_is_text_with_preview():
+    mp = Mapper(HAND)
+    r = mp.map_sample("rg/rg3/state/mystery", msgpack.packb({"a": 1}), T0)
+    (op,) = r.ops
+    text, level = text_of(op)
+    assert r.status is Status.UNKNOWN_KEY and "{'a': 1}" in text and level == "WARN"
+    assert op.path == "/rg/rg3/state/mystery"
+    assert preview(bytes(range(100))).startswith("100 bytes: 00 01 02") and preview(bytes(range(100))).endswith("...")
+
+
+def test_liveliness_delete_and_note():
+    mp = Mapper(HAND)
+    key = keys.alive("sim", HAND)
+    up = mp.map_liveliness(key, True, T0)
+    down = mp.map_liveliness(key, False, T0 + 1)
+    assert text_of(up.ops[0]) == (f"sim appeared ({key})", "INFO")
+    assert text_of(down.ops[0])[1] == "WARN" and up.ops[0].path == f"/{key}"
+    d = mp.map_sample(keys.state_rollers(HAND), b"", T0, delete=True)
+    assert d.status is Status.DELETE
+    n = mp.note("info", "hello", T0)
+    assert n.ops[0].path == f"/{keys.event_log('recorder', HAND)}"
+    assert mp.counts[Status.LIVELINESS] == 2 and "2 liveliness" in mp.summary()
