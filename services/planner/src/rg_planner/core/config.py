@@ -1,0 +1,128 @@
+"""Planner parameters, with the paper's and the authors' code's values as defaults.
+
+Sources: paper section IV-B / Algorithm 1 / eq. 1 (``paper``), the authors' research code as
+summarised in the facts sheet (``their code``), or our own choice where neither gives a value
+(``ours``; each says why).
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass
+
+from rg_common.hand import WORKSPACE_HALF_EXTENT_M
+
+DIRECTION_WEIGHTED = "weighted"
+DIRECTION_ROTATION = "rotation"
+DIRECTION_TRANSLATION = "translation"
+DIRECTIONS = (DIRECTION_WEIGHTED, DIRECTION_ROTATION, DIRECTION_TRANSLATION)
+"""Algorithm 1 line 10, in the paper's order."""
+
+
+@dataclass(frozen=True)
+class PlannerConfig:
+    # --- Algorithm 1 -----------------------------------------------------------------------
+    max_iterations: int = 500
+    """K, iterations per tree (paper / their code: 500). A rejected candidate uses up an
+    iteration (Algorithm 1 line 8 is ``continue``)."""
+    p_goal: float = 0.2
+    """Probability that the candidate is the goal pose (their code: 20 %)."""
+    p_reject: float = 0.5
+    """P_rej: probability of rejecting a candidate that is farther (eq. 1) from the goal than its
+    nearest node. ours: the paper gives no value; their code keeps an unused ``discard_rate=0.2``
+    and instead always rejects (a different, axis-based test). 0.5 keeps half of the "away"
+    samples for exploration; the tests measure the effect against 0."""
+    threshold: float = 0.75
+    """An edge is reachable when the classifier's score is strictly above this (paper: ``> thresh``;
+    their code: 0.75)."""
+    directions: tuple[str, ...] = DIRECTIONS
+    """Expansion directions, in order (paper: weighted, rotation, translation)."""
+    step_pos_m: float = 0.006
+    step_rot_rad: float = math.radians(11.0)
+    """Fixed step sizes along a direction (their code: 6 mm, 11 deg). In the weighted direction a
+    step moves both together so that neither exceeds its step size."""
+    max_extend_pos_m: float = 0.070
+    max_extend_rot_rad: float = math.radians(120.0)
+    """Largest motion from p_near in one direction (their code: 70 mm, 120 deg); the expansion
+    also stops at the candidate itself (ours: their code steps past it)."""
+    metric_pos_scale_m: float = 0.005
+    metric_rot_scale: float = 0.05
+    """Eq. 1: rho = e_p / 0.005 + e_q / 0.05 with e_q the eq. 5 orientation error (their code)."""
+    workspace_half_extent_m: tuple[float, float, float] = WORKSPACE_HALF_EXTENT_M
+    """Candidate positions are uniform in this box around the grasp-frame origin (paper: 4x4x3 cm)."""
+    goal_tolerance: float = 1e-6
+    """A new node within this eq. 1 distance of the goal *is* the goal (no goal check needed)."""
+
+    # --- outside Algorithm 1 -------------------------------------------------------------------
+    direct_connect_first: bool = False
+    """Score start -> goal before the loop and return the 1-edge path when reachable. Off:
+    Algorithm 1 has no such step (its shortest path is 2 edges, matching their code's accepted
+    path lengths of 2..8); their code does check but then discards 1-edge paths."""
+    max_path_edges: int | None = 8
+    """Goal connections that would give a longer path are not taken (the search goes on).
+    their code: paths over 8 edges count as failures. None: no limit."""
+    skip_repeated_goal_expansion: bool = True
+    """When the candidate is the goal and its nearest node was already expanded toward the goal,
+    skip the (identical) expansion. Same outcome as Algorithm 1 with a deterministic classifier,
+    minus duplicate nodes and wasted calls (their code does this too)."""
+    batch_directions: bool = False
+    """Score the steps of all directions in one classifier call (2 calls per iteration instead of
+    len(directions) + 1). Same result; more pairs scored, fewer calls."""
+    restarts: int = 10
+    """Independent trees per query (seeds spawned from the query seed); the found path with the
+    highest minimum edge score wins, ties broken by fewer edges, then the earlier restart
+    (their code: 10)."""
+    robust_copies: int = 10
+    """Edge robustness for ranking restarts: a found path's edge score becomes the minimum over the
+    nominal score and this many copies with the edge's start pose perturbed. 0: off.
+    Their code: 10 copies, applied to found paths only. It ranks paths; it never rejects one."""
+    robust_pos_m: float = 0.005
+    """Perturbation per axis, uniform in +-this (their code: 5 mm)."""
+    robust_rot_rad: float = math.radians(15.0)
+    """Perturbation rotation: uniform random axis, angle uniform in [0, this] (their code: 15 deg)."""
+    timeout_s: float = 5.0
+    """Budget for the whole query (all restarts), on the injected clock; checked before every
+    iteration, so one iteration's classifier calls may overrun it."""
+
+    def __post_init__(self) -> None:
+        def positive(name: str) -> None:
+            v = getattr(self, name)
+            if not (isinstance(v, (int, float)) and math.isfinite(v) and v > 0):
+                raise ValueError(f"PlannerConfig.{name} must be a finite number > 0, got {v!r}")
+
+        def probability(name: str) -> None:
+            v = getattr(self, name)
+            if not (isinstance(v, (int, float)) and 0.0 <= v <= 1.0):
+                raise ValueError(f"PlannerConfig.{name} must lie in [0, 1], got {v!r}")
+
+        def count(name: str, minimum: int) -> None:
+            v = getattr(self, name)
+            if not (isinstance(v, int) and not isinstance(v, bool) and v >= minimum):
+                raise ValueError(f"PlannerConfig.{name} must be an int >= {minimum}, got {v!r}")
+
+        for name in ("step_pos_m", "step_rot_rad", "max_extend_pos_m", "max_extend_rot_rad",
+                     "metric_pos_scale_m", "metric_rot_scale", "timeout_s"):
+            positive(name)
+        for name in ("p_goal", "p_reject", "threshold"):
+            probability(name)
+        count("max_iterations", 1)
+        count("restarts", 1)
+        count("robust_copies", 0)
+        if self.max_path_edges is not None:
+            count("max_path_edges", 1)
+        if not (math.isfinite(self.goal_tolerance) and self.goal_tolerance >= 0):
+            raise ValueError(f"PlannerConfig.goal_tolerance must be >= 0, got {self.goal_tolerance!r}")
+        for name in ("robust_pos_m", "robust_rot_rad"):
+            v = getattr(self, name)
+            if not (math.isfinite(v) and v >= 0):
+                raise ValueError(f"PlannerConfig.{name} must be >= 0, got {v!r}")
+        if len(self.workspace_half_extent_m) != 3 or not all(
+            math.isfinite(h) and h > 0 for h in self.workspace_half_extent_m
+        ):
+            raise ValueError(f"PlannerConfig.workspace_half_extent_m must be 3 positive numbers, got "
+                             f"{self.workspace_half_extent_m!r}")
+        if not self.directions or len(set(self.directions)) != len(self.directions) or any(
+            d not in DIRECTIONS for d in self.directions
+        ):
+            raise ValueError(f"PlannerConfig.directions must be distinct names from {DIRECTIONS}, got "
+                             f"{self.directions!r}")

@@ -1,0 +1,456 @@
+"""High-level RRT planner: paper section IV-B, Algorithm 1, pure (numpy only).
+
+One tree per restart:
+
+    INIT(tree, p_init)
+    for k in 1..K:                                   (stops early at the timeout)
+        p_cand <- goal with probability P_goal, else uniform position in the workspace box and
+                  uniform orientation in SO(3)
+        p_near <- nearest tree node to p_cand under eq. 1
+        if rho(p_cand, goal) > rho(p_near, goal): with probability P_rej, continue
+        for d in (weighted, rotation, translation):  targets (X_c, R_c), (X_n, R_c), (X_c, R_n)
+            steps l = 1.. of fixed size toward the target (at most 70 mm / 120 deg, never past it)
+            add each p_new with F(p_near, p_new) > thresh as a child of p_near (star), stop at
+            the first one that fails
+            each added p_new: if F(p_new, goal) > thresh: return path root .. p_near, p_new, goal
+
+Classifier batching: all steps of one direction are scored in one call and cut at the first
+failure; the goal checks of all nodes the iteration added are scored in one call at its end,
+and the first success in Algorithm 1's order (direction, then step) wins, with the nodes after
+it dropped, so the tree and the path are what the sequential algorithm gives. At most
+``len(directions) + 1`` calls per iteration (2 with ``batch_directions``).
+
+Nothing here logs, reads the wall clock (the clock is injected) or touches global RNG state.
+"""
+
+from __future__ import annotations
+
+import math
+import time
+from dataclasses import dataclass, field
+from typing import Any, Callable
+
+import numpy as np
+
+from rg_common.geometry import Pose, quat_from_rotvec, quat_mul, random_quat
+from rg_planner.core.config import (
+    DIRECTION_ROTATION,
+    DIRECTION_TRANSLATION,
+    DIRECTION_WEIGHTED,
+    PlannerConfig,
+)
+from rg_planner.core.metric import POS, POSE_DIM, QUAT, quat_angle_many, slerp_many, weighted_distance
+from rg_planner.core.scorer import Scorer
+
+Clock = Callable[[], float]
+_EPS_POS_M = 1e-12
+_EPS_ROT_RAD = 1e-9
+_STEP_COUNT_SLACK = 1e-9
+"""Guards ceil() against a fraction that is an exact multiple of the step up to rounding."""
+_INITIAL_CAPACITY = 256
+ROOT_PARENT = -1
+
+
+# ------------------------------------------------------------------------------ results
+@dataclass(frozen=True)
+class TreeTrace:
+    """One tree, as data for visualisation: node ``i`` has pose ``poses[i]`` ([x,y,z,w,qx,qy,qz]),
+    parent ``parents[i]`` (-1 for the root, node 0 = start), the score of the edge from its parent
+    (NaN for the root), the iteration that added it (0 for the root) and its depth.
+    When a path was found the goal is the last node and ``path_indices`` lists the path."""
+
+    poses: np.ndarray
+    parents: np.ndarray
+    edge_scores: np.ndarray
+    iterations_added: np.ndarray
+    depths: np.ndarray
+    path_indices: tuple[int, ...] = ()
+
+    @property
+    def positions_m(self) -> np.ndarray:
+        return self.poses[:, POS]
+
+    @property
+    def quats_wxyz(self) -> np.ndarray:
+        return self.poses[:, QUAT]
+
+    def __len__(self) -> int:
+        return int(self.parents.shape[0])
+
+
+@dataclass(frozen=True)
+class RestartStats:
+    index: int
+    found: bool
+    iterations: int
+    nodes: int
+    rejections: int
+    scorer_calls: int
+    pairs_scored: int
+    edges: int
+    min_edge_score: float
+    """Minimum ranking score (robust when robust_copies > 0) of the found path; NaN if none."""
+    timed_out: bool
+
+
+@dataclass(frozen=True)
+class PlanResult:
+    found: bool
+    waypoints: tuple[Pose, ...]
+    """Start first (the given start), goal last (the given goal); empty when not found."""
+    edge_scores: tuple[float, ...]
+    """Per edge: the score the path was ranked by (robust minimum when robust_copies > 0)."""
+    nominal_edge_scores: tuple[float, ...]
+    """Per edge: the classifier's score of the nominal edge, as seen during the search."""
+    iterations: int
+    """Total over restarts."""
+    nodes: int
+    """Total tree nodes over restarts (roots included, goals not)."""
+    planning_time_s: float
+    scorer_calls: int
+    pairs_scored: int
+    timed_out: bool
+    best_restart: int | None
+    restarts: tuple[RestartStats, ...]
+    traces: tuple[TreeTrace, ...] = field(repr=False, default=())
+
+    @property
+    def trace(self) -> TreeTrace | None:
+        """The winning restart's tree (the first restart's when nothing was found)."""
+        if not self.traces:
+            return None
+        return self.traces[self.best_restart if self.best_restart is not None else 0]
+
+    @property
+    def min_edge_score(self) -> float:
+        return min(self.edge_scores) if self.edge_scores else math.nan
+
+
+# ------------------------------------------------------------------------------ internals
+def _pose_row(p: Pose) -> np.ndarray:
+    return np.concatenate([p.position, p.quat])
+
+
+class _CountingScorer:
+    """Calls the scorer with validated batches and counts calls and pairs."""
+
+    def __init__(self, scorer: Scorer, cloud: Any) -> None:
+        self._scorer = scorer
+        self._cloud = cloud
+        self.calls = 0
+        self.pairs = 0
+
+    def __call__(self, starts: np.ndarray, goals: np.ndarray) -> np.ndarray:
+        n = starts.shape[0]
+        self.calls += 1
+        self.pairs += n
+        out = np.asarray(self._scorer.score(self._cloud, starts, goals), dtype=float).reshape(-1)
+        if out.shape != (n,):
+            raise ValueError(f"scorer returned {out.shape} scores for {n} pairs")
+        if not np.all(np.isfinite(out)):
+            raise ValueError("scorer returned non-finite scores")
+        return out
+
+
+class _Tree:
+    def __init__(self, root: np.ndarray) -> None:
+        self.poses = np.empty((_INITIAL_CAPACITY, POSE_DIM))
+        self.parents = np.empty(_INITIAL_CAPACITY, dtype=np.int64)
+        self.scores = np.empty(_INITIAL_CAPACITY)
+        self.iters = np.empty(_INITIAL_CAPACITY, dtype=np.int64)
+        self.depths = np.empty(_INITIAL_CAPACITY, dtype=np.int64)
+        self.n = 0
+        self.add(root[None, :], ROOT_PARENT, np.array([math.nan]), 0)
+
+    def add(self, poses: np.ndarray, parent: int, scores: np.ndarray, iteration: int) -> None:
+        m = poses.shape[0]
+        if self.n + m > self.poses.shape[0]:
+            cap = max(2 * self.poses.shape[0], self.n + m)
+            for name in ("poses", "parents", "scores", "iters", "depths"):
+                old = getattr(self, name)
+                new = np.empty((cap,) + old.shape[1:], dtype=old.dtype)
+                new[: self.n] = old[: self.n]
+                setattr(self, name, new)
+        sl = slice(self.n, self.n + m)
+        self.poses[sl] = poses
+        self.parents[sl] = parent
+        self.scores[sl] = scores
+        self.iters[sl] = iteration
+        self.depths[sl] = 0 if parent == ROOT_PARENT else self.depths[parent] + 1
+        self.n += m
+
+    def nearest(self, target: np.ndarray, cfg: PlannerConfig) -> int:
+        p = self.poses[: self.n]
+        d = weighted_distance(p[:, POS], p[:, QUAT], target[POS], target[QUAT],
+                              cfg.metric_pos_scale_m, cfg.metric_rot_scale)
+        return int(np.argmin(d))
+
+    def chain(self, index: int) -> list[int]:
+        out = [index]
+        while self.parents[out[-1]] != ROOT_PARENT:
+            out.append(int(self.parents[out[-1]]))
+        return out[::-1]
+
+    def trace(self, goal: np.ndarray | None, goal_parent: int, goal_score: float, iteration: int) -> TreeTrace:
+        n = self.n
+        poses, parents = self.poses[:n].copy(), self.parents[:n].copy()
+        scores, iters, depths = self.scores[:n].copy(), self.iters[:n].copy(), self.depths[:n].copy()
+        path: tuple[int, ...] = ()
+        if goal is not None:
+            poses = np.vstack([poses, goal[None, :]])
+            parents = np.append(parents, goal_parent)
+            scores = np.append(scores, goal_score)
+            iters = np.append(iters, iteration)
+            depths = np.append(depths, depths[goal_parent] + 1)
+            path = tuple(self.chain(goal_parent)) + (n,)
+        return TreeTrace(poses, parents, scores, iters, depths, path)
+
+
+def _direction_steps(near: np.ndarray, cand: np.ndarray, direction: str, cfg: PlannerConfig) -> np.ndarray:
+    """STEP(p_near, d, l) for l = 1..: fixed-size steps toward the direction's target, ``(n, 7)``."""
+    if direction == DIRECTION_WEIGHTED:
+        t_pos, t_quat = cand[POS], cand[QUAT]
+    elif direction == DIRECTION_ROTATION:
+        t_pos, t_quat = near[POS], cand[QUAT]
+    elif direction == DIRECTION_TRANSLATION:
+        t_pos, t_quat = cand[POS], near[QUAT]
+    else:  # pragma: no cover - PlannerConfig validates the names
+        raise ValueError(direction)
+    dist = float(np.linalg.norm(t_pos - near[POS]))
+    angle = float(quat_angle_many(near[QUAT], t_quat))
+    moves_pos, moves_rot = dist > _EPS_POS_M, angle > _EPS_ROT_RAD
+    if not (moves_pos or moves_rot):
+        return np.empty((0, POSE_DIM))
+    step = min(cfg.step_pos_m / dist if moves_pos else math.inf, cfg.step_rot_rad / angle if moves_rot else math.inf)
+    reach = min(1.0, cfg.max_extend_pos_m / dist if moves_pos else math.inf,
+                cfg.max_extend_rot_rad / angle if moves_rot else math.inf)
+    n = max(1, math.ceil(reach / step - _STEP_COUNT_SLACK))
+    fractions = np.minimum(np.arange(1, n + 1) * step, reach)
+    out = np.empty((n, POSE_DIM))
+    out[:, POS] = near[POS] + fractions[:, None] * (t_pos - near[POS])
+    out[:, QUAT] = slerp_many(near[QUAT], t_quat, fractions) if moves_rot else near[QUAT]
+    if reach >= 1.0:  # the last step lands on the target exactly
+        out[-1, POS] = t_pos
+        out[-1, QUAT] = t_quat
+    return out
+
+
+def _cut(scores: np.ndarray, threshold: float) -> int:
+    """Number of leading steps that are reachable (the expansion stops at the first failure)."""
+    bad = np.flatnonzero(~(scores > threshold))
+    return int(bad[0]) if bad.size else int(scores.shape[0])
+
+
+@dataclass
+class _Run:
+    found: bool = False
+    timed_out: bool = False
+    iterations: int = 0
+    rejections: int = 0
+    path: np.ndarray | None = None  # (m, 7), start .. goal
+    scores: np.ndarray | None = None  # (m - 1,)
+    trace: TreeTrace | None = None
+
+
+def _search(start: np.ndarray, goal: np.ndarray, score: _CountingScorer, cfg: PlannerConfig,
+            rng: np.random.Generator, clock: Clock, deadline: float) -> _Run:
+    run = _Run()
+    tree = _Tree(start)
+    thr = cfg.threshold
+    half = np.asarray(cfg.workspace_half_extent_m, dtype=float)
+
+    def rho_to_goal(poses: np.ndarray) -> np.ndarray:
+        return weighted_distance(poses[..., POS], poses[..., QUAT], goal[POS], goal[QUAT],
+                                 cfg.metric_pos_scale_m, cfg.metric_rot_scale)
+
+    def finish(parent: int, last: np.ndarray | None, last_score: float, goal_score: float, k: int) -> _Run:
+        """Path root .. parent [, last], goal; ``last`` is None when the parent connects to the goal."""
+        chain = tree.chain(parent)
+        rows = [tree.poses[i] for i in chain]
+        scores = [tree.scores[i] for i in chain[1:]]
+        goal_parent = parent
+        if last is not None:
+            tree.add(last[None, :], parent, np.array([last_score]), k)
+            goal_parent = tree.n - 1
+            rows.append(last)
+            scores.append(last_score)
+        rows.append(goal)
+        scores.append(goal_score)
+        run.found = True
+        run.path = np.vstack(rows)
+        run.scores = np.asarray(scores, dtype=float)
+        run.trace = tree.trace(goal, goal_parent, goal_score, k)
+        return run
+
+    def edges_ok(depth_of_parent: int, extra: int) -> bool:
+        return cfg.max_path_edges is None or depth_of_parent + extra <= cfg.max_path_edges
+
+    if cfg.direct_connect_first:
+        s = float(score(start[None, :], goal[None, :])[0])
+        if s > thr:
+            return finish(0, None, math.nan, s, 0)
+
+    expanded_toward_goal: set[int] = set()
+    for k in range(1, cfg.max_iterations + 1):
+        if clock() >= deadline:
+            run.timed_out = True
+            break
+        run.iterations = k
+        to_goal = rng.random() < cfg.p_goal
+        if to_goal:
+            cand = goal
+        else:
+            cand = np.concatenate([rng.uniform(-half, half), random_quat(rng)])
+        near_i = tree.nearest(cand, cfg)
+        near = tree.poses[near_i].copy()
+        if not to_goal and cfg.p_reject > 0.0:
+            if rho_to_goal(cand) > rho_to_goal(near) and rng.random() < cfg.p_reject:
+                run.rejections += 1
+                continue
+        if to_goal and cfg.skip_repeated_goal_expansion:
+            if near_i in expanded_toward_goal:
+                continue
+            expanded_toward_goal.add(near_i)
+
+        # --- expansion: star children of p_near, each direction cut at its first failure
+        steps = [_direction_steps(near, cand, d, cfg) for d in cfg.directions]
+        steps = [s for s in steps if s.shape[0]]
+        if not steps:
+            continue
+        if cfg.batch_directions:
+            flat = np.vstack(steps)
+            flat_scores = score(np.broadcast_to(near, flat.shape).copy(), flat)
+            bounds = np.cumsum([0] + [s.shape[0] for s in steps])
+            step_scores = [flat_scores[a:b] for a, b in zip(bounds[:-1], bounds[1:])]
+        else:
+            step_scores = [score(np.broadcast_to(near, s.shape).copy(), s) for s in steps]
+        cuts = [_cut(sc, thr) for sc in step_scores]
+        kept = [(s[:c], sc[:c]) for s, sc, c in zip(steps, step_scores, cuts)]
+        new = np.vstack([p for p, _ in kept])
+        new_scores = np.concatenate([sc for _, sc in kept])
+        if new.shape[0] == 0:
+            continue
+
+        # --- goal check from every new node, one call, first success in Algorithm 1's order
+        depth = int(tree.depths[near_i])
+        is_goal = rho_to_goal(new) <= cfg.goal_tolerance
+        ok = is_goal & edges_ok(depth, 1)
+        goal_scores = np.full(new.shape[0], math.nan)
+        check = ~is_goal
+        if edges_ok(depth, 2) and check.any():
+            goal_scores[check] = score(new[check], np.broadcast_to(goal, (int(check.sum()), POSE_DIM)).copy())
+            ok |= check & (goal_scores > thr)
+        if ok.any():
+            j = int(np.argmax(ok))
+            if j:
+                tree.add(new[:j], near_i, new_scores[:j], k)
+            if is_goal[j]:
+                return finish(near_i, None, math.nan, float(new_scores[j]), k)
+            return finish(near_i, new[j], float(new_scores[j]), float(goal_scores[j]), k)
+        tree.add(new, near_i, new_scores, k)
+
+    run.trace = tree.trace(None, ROOT_PARENT, math.nan, run.iterations)
+    return run
+
+
+def _robust_scores(path: np.ndarray, nominal: np.ndarray, score: _CountingScorer, cfg: PlannerConfig,
+                   rng: np.random.Generator) -> np.ndarray:
+    """Per edge: min(nominal, scores of ``robust_copies`` copies with the edge's start perturbed)."""
+    n, copies = path.shape[0] - 1, cfg.robust_copies
+    starts = np.repeat(path[:-1], copies, axis=0)
+    goals = np.repeat(path[1:], copies, axis=0)
+    starts[:, POS] += rng.uniform(-cfg.robust_pos_m, cfg.robust_pos_m, size=(n * copies, 3))
+    for r in range(n * copies):
+        axis = rng.normal(size=3)
+        axis /= np.linalg.norm(axis)
+        dq = quat_from_rotvec(axis * rng.uniform(0.0, cfg.robust_rot_rad))
+        starts[r, QUAT] = quat_mul(dq, starts[r, QUAT])
+    perturbed = score(starts, goals).reshape(n, copies)
+    return np.minimum(nominal, perturbed.min(axis=1))
+
+
+def _rank_key(scores: np.ndarray, index: int) -> tuple[float, int, int]:
+    return (-float(scores.min()), int(scores.shape[0]), index)
+
+
+def _already_there(start: Pose, goal: Pose, start_row: np.ndarray, goal_row: np.ndarray,
+                   elapsed_s: float) -> PlanResult:
+    """Start and goal coincide (within goal_tolerance): the 1-edge path of no motion, score 1 by
+    definition (the classifier never saw such pairs: data generation skips them)."""
+    poses = np.vstack([start_row, goal_row])
+    trace = TreeTrace(poses, np.array([ROOT_PARENT, 0]), np.array([math.nan, 1.0]),
+                      np.zeros(2, dtype=np.int64), np.array([0, 1]), (0, 1))
+    stats = RestartStats(index=0, found=True, iterations=0, nodes=1, rejections=0, scorer_calls=0,
+                         pairs_scored=0, edges=1, min_edge_score=1.0, timed_out=False)
+    return PlanResult(found=True, waypoints=(start, goal), edge_scores=(1.0,), nominal_edge_scores=(1.0,),
+                      iterations=0, nodes=1, planning_time_s=elapsed_s, scorer_calls=0, pairs_scored=0,
+                      timed_out=False, best_restart=0, restarts=(stats,), traces=(trace,))
+
+
+# ------------------------------------------------------------------------------ entry point
+def plan(start: Pose, goal: Pose, scorer: Scorer, cloud: Any = None, config: PlannerConfig | None = None,
+         seed: int = 0, clock: Clock = time.monotonic) -> PlanResult:
+    """Plan a waypoint path from ``start`` to ``goal`` (grasp frame) with Algorithm 1.
+
+    ``cloud`` is passed to ``scorer.score`` untouched. ``seed`` (>= 0) fixes every random draw:
+    restart ``i`` uses ``SeedSequence(seed).spawn(restarts)[i]``, so the same seed, config and
+    scorer give the same result, and restart 0 equals a ``restarts=1`` plan with the same seed
+    (as long as the timeout does not cut either short). ``clock`` gives seconds and is the only
+    time source (planning_time_s, timeout)."""
+    cfg = config if config is not None else PlannerConfig()
+    if isinstance(seed, bool) or not isinstance(seed, (int, np.integer)) or seed < 0:
+        raise ValueError(f"seed must be a non-negative int, got {seed!r}")
+    start_row, goal_row = _pose_row(start), _pose_row(goal)
+    if not (np.all(np.isfinite(start_row)) and np.all(np.isfinite(goal_row))):
+        raise ValueError("start and goal must be finite poses")
+    t0 = clock()
+    deadline = t0 + cfg.timeout_s
+    counter = _CountingScorer(scorer, cloud)
+    if float(weighted_distance(start_row[POS], start_row[QUAT], goal_row[POS], goal_row[QUAT],
+                               cfg.metric_pos_scale_m, cfg.metric_rot_scale)) <= cfg.goal_tolerance:
+        return _already_there(start, goal, start_row, goal_row, float(clock() - t0))
+    runs: list[_Run] = []
+    ranking: list[np.ndarray | None] = []
+    stats: list[RestartStats] = []
+    for i, child in enumerate(np.random.SeedSequence(int(seed)).spawn(cfg.restarts)):
+        if i > 0 and clock() >= deadline:
+            break
+        calls0, pairs0 = counter.calls, counter.pairs
+        search_seq, robust_seq = child.spawn(2)
+        run = _search(start_row, goal_row, counter, cfg, np.random.default_rng(search_seq), clock, deadline)
+        rank = None
+        if run.found:
+            assert run.path is not None and run.scores is not None
+            rank = run.scores
+            if cfg.robust_copies > 0:
+                rank = _robust_scores(run.path, run.scores, counter, cfg, np.random.default_rng(robust_seq))
+        runs.append(run)
+        ranking.append(rank)
+        run_calls, run_pairs = counter.calls - calls0, counter.pairs - pairs0
+        stats.append(RestartStats(
+            index=i, found=run.found, iterations=run.iterations, nodes=len(run.trace) - int(run.found),
+            rejections=run.rejections, scorer_calls=run_calls, pairs_scored=run_pairs,
+            edges=0 if run.path is None else run.path.shape[0] - 1,
+            min_edge_score=math.nan if rank is None else float(rank.min()), timed_out=run.timed_out))
+        if run.timed_out:
+            break
+
+    found_idx = [i for i, r in enumerate(ranking) if r is not None]
+    best = min(found_idx, key=lambda i: _rank_key(ranking[i], i)) if found_idx else None
+    waypoints: tuple[Pose, ...] = ()
+    scores: tuple[float, ...] = ()
+    nominal: tuple[float, ...] = ()
+    if best is not None:
+        path = runs[best].path
+        assert path is not None and runs[best].scores is not None
+        middle = tuple(Pose.of(row[POS], row[QUAT]) for row in path[1:-1])
+        waypoints = (start,) + middle + (goal,)
+        scores = tuple(float(s) for s in ranking[best])  # type: ignore[union-attr]
+        nominal = tuple(float(s) for s in runs[best].scores)
+    return PlanResult(
+        found=best is not None, waypoints=waypoints, edge_scores=scores, nominal_edge_scores=nominal,
+        iterations=sum(s.iterations for s in stats), nodes=sum(s.nodes for s in stats),
+        planning_time_s=float(clock() - t0), scorer_calls=counter.calls, pairs_scored=counter.pairs,
+        timed_out=any(r.timed_out for r in runs), best_restart=best, restarts=tuple(stats),
+        traces=tuple(r.trace for r in runs if r.trace is not None),
+    )
