@@ -1,0 +1,144 @@
+"""The aim-and-roll step, vectorised over fingers (paper section IV-C, eqs. 2-4).
+
+Per finger, with roller centre p_r, roller radius r and object-centre estimate p_hat:
+
+* contact normal n_c = normalize(p_hat - p_r), contact point p_c = p_r + r n_c;
+* desired contact velocity v_c = dp + dtheta x (p_c - p_hat) (per control step), with
+  dp = k_v e_p normalize(p_goal - p) and dtheta = k_w e_q w_hat;
+* split v_c = alpha u_b + beta u_r (non-orthogonal projection, eq. 2), u_b the direction the
+  base joint moves the contact point (revolute: z1 x (p_c - p_b); palm: +z) and
+  u_r = normalize((u_b x v_c) x n_c) (eq. 4), the rolling direction in the contact plane;
+* aim: roller axis a = normalize(z2 x v_r); pivot target = signed angle of a about z2 from the
+  zero-pivot axis, the equivalent (a or -a) nearest the current pivot;
+* roll: least-squares roller increment w.v_r / |w|^2 with w = a x (p_c - p_r) the contact
+  point's velocity per unit roller rate: |v_r| / r_eff with the sign that moves the contact
+  along v_r when the axis is aligned; base increment alpha / |z1 x (p_c - p_b)| (palm:
+  alpha, metres of slide).
+"""
+
+from __future__ import annotations
+
+import math
+
+import numpy as np
+
+from rg_common.geometry import Pose, orientation_error, quat_conj, quat_mul, quat_to_rotvec
+
+from .config import ControllerConfig
+from .kinematics import FingerKinematics, base_motion
+from .vec import EPS, dot, regularised_ratio, safe_normalize
+
+
+def contact_geometry(kin: FingerKinematics, centre: np.ndarray, roller_radius_m: float) -> tuple[np.ndarray, np.ndarray]:
+    """(n_c, p_c), each (4, 3). A roller centre coinciding with the centre estimate falls back
+    to its pivot axis z2 (which points toward the object in a grasp)."""
+    n_c, _ = safe_normalize(centre[None, :] - kin.roller_centre, fallback=kin.pivot_axis)
+    return n_c, kin.roller_centre + roller_radius_m * n_c
+
+
+def desired_object_motion(config: ControllerConfig, pose: Pose, goal: Pose) -> tuple[np.ndarray, np.ndarray, float, float]:
+    """(dp, dtheta, e_p, e_q): the object's desired translation (m) and rotation vector (rad)
+    for one control step, a fraction of the pose error (the authors' interpolation).
+
+    The rotation axis is the world-frame axis of q_goal * q_cur^-1 (the rotation that carries
+    the current orientation onto the goal, expressed in the grasp frame).
+    Quaternions must have non-zero finite norm (the caller checks).
+    """
+    err = goal.position - pose.position
+    direction, e_p = safe_normalize(err)
+    e_q = orientation_error(goal.quat, pose.quat)
+    axis, angle = safe_normalize(quat_to_rotvec(quat_mul(goal.quat, quat_conj(pose.quat))))
+    if angle < EPS:
+        axis = np.zeros(3)
+    dp = config.pos_gain_per_step * float(e_p) * direction
+    dtheta = config.rot_gain_per_step * e_q * axis
+    return dp, dtheta, float(e_p), e_q
+
+
+def contact_velocities(dp: np.ndarray, dtheta: np.ndarray, centre: np.ndarray, contact_points: np.ndarray) -> np.ndarray:
+    """(4, 3) desired displacement of each object contact point for one step."""
+    return dp[None, :] + np.cross(dtheta[None, :], contact_points - centre[None, :])
+
+
+def rolling_direction(u_b: np.ndarray, v_c: np.ndarray, n_c: np.ndarray, config: ControllerConfig) -> np.ndarray:
+    """Eq. 4: u_r = normalize((u_b x v_c) x n_c), rows (4, 3).
+
+    u_r lies in the contact plane and in span(u_b, v_c), so v_c = alpha u_b + beta u_r exactly.
+    Fallback (v_c parallel to u_b, or u_r nearly parallel to u_b so that the projection would
+    blow up): the tangent direction perpendicular to u_b, normalize(n_c x u_b), or any tangent.
+    """
+    tangent_fallback, _ = safe_normalize(np.cross(n_c, u_b))
+    any_tangent, _ = safe_normalize(np.cross(n_c, _least_aligned_axis(n_c)))
+    tangent_fallback = np.where(np.linalg.norm(tangent_fallback, axis=-1, keepdims=True) > 0.5, tangent_fallback, any_tangent)
+    v_hat, v_norm = safe_normalize(v_c)
+    u_r, _ = safe_normalize(np.cross(np.cross(u_b, v_hat), n_c), eps=1e-9)
+    c = dot(u_r, u_b)
+    bad = (np.linalg.norm(u_r, axis=-1) < 0.5) | (1.0 - c * c < config.projection_min_det) | (v_norm < config.min_velocity_m)
+    return np.where(bad[:, None], tangent_fallback, u_r)
+
+
+def _least_aligned_axis(v: np.ndarray) -> np.ndarray:
+    return np.eye(3)[np.argmin(np.abs(v), axis=-1)]
+
+
+def project(v_c: np.ndarray, u_b: np.ndarray, u_r: np.ndarray, min_det: float) -> tuple[np.ndarray, np.ndarray]:
+    """Non-orthogonal projection (eq. 2): least-squares (alpha, beta) with
+    alpha u_b + beta u_r ~ v_c, exact when v_c lies in span(u_b, u_r). Unit u_b, u_r.
+    With a near-singular pair only the u_b component is kept."""
+    c = dot(u_b, u_r)
+    det = 1.0 - c * c
+    r1, r2 = dot(v_c, u_b), dot(v_c, u_r)
+    ok = det >= min_det
+    safe_det = np.where(ok, det, 1.0)
+    alpha = np.where(ok, (r1 - c * r2) / safe_det, r1)
+    beta = np.where(ok, (r2 - c * r1) / safe_det, 0.0)
+    return alpha, beta
+
+
+def nearest_equivalent_angle(angle: np.ndarray, current: np.ndarray) -> np.ndarray:
+    """The member of angle + k pi nearest ``current``: never more than pi/2 away from it.
+
+    The roller axis a and -a are the same line; the sign goes into the roller increment.
+    """
+    return angle + math.pi * np.round((current - angle) / math.pi)
+
+
+def aim_pivot(kin: FingerKinematics, v_r: np.ndarray, config: ControllerConfig) -> tuple[np.ndarray, np.ndarray]:
+    """(pivot goal, aimed mask). The goal is the signed angle about z2, from the zero-pivot
+    roller axis, of a = normalize(z2 x v_r), taken as the equivalent nearest the current pivot
+    angle. Where v_r vanishes or is parallel to z2 there is nothing to aim at: hold."""
+    a, n = safe_normalize(np.cross(kin.pivot_axis, v_r))
+    aimed = n > config.min_velocity_m
+    raw = np.arctan2(dot(a, kin.pivot_quarter_axis), dot(a, kin.pivot_zero_axis))
+    goal = nearest_equivalent_angle(raw, kin.pivot)
+    return np.where(aimed, goal, kin.pivot), aimed
+
+
+def limit_pivot(current: np.ndarray, goal: np.ndarray, max_step_rad: float) -> np.ndarray:
+    return current + np.clip(goal - current, -max_step_rad, max_step_rad)
+
+
+def roller_increment(
+    roller_axis: np.ndarray, contact_points: np.ndarray, roller_centre: np.ndarray, v_r: np.ndarray, min_radius_m: float
+) -> tuple[np.ndarray, np.ndarray]:
+    """(increment, signed r_eff). Spinning by psi about ``roller_axis`` (right hand) moves the
+    roller's contact point by psi * w, w = a x (p_c - p_r); the least-squares increment is
+    w.v_r / |w|^2 (= |v_r| / r_eff, with sign, when a is aimed at v_r), regularised for
+    |w| -> 0. r_eff = w . v_r_hat is the signed distance between the roller axis line and the
+    contact velocity line."""
+    w = np.cross(roller_axis, contact_points - roller_centre)
+    v_hat, _ = safe_normalize(v_r)
+    return regularised_ratio(dot(w, v_r), dot(w, w), min_radius_m), dot(w, v_hat)
+
+
+def base_increment(kin: FingerKinematics, contact_points: np.ndarray, alpha: np.ndarray, min_lever_m: float) -> np.ndarray:
+    """Base increment (rad; palm: m) moving the contact by alpha along u_b: alpha / lever with
+    lever = |z1 x (p_c - p_b)| (distance of the contact from the base axis; palm: 1)."""
+    lever = np.linalg.norm(base_motion(kin, contact_points), axis=-1)
+    return regularised_ratio(alpha * lever, lever * lever, min_lever_m)
+
+
+def base_direction(kin: FingerKinematics, contact_points: np.ndarray) -> np.ndarray:
+    """u_b: unit direction the base joint moves each contact point (palm: +z)."""
+    u_b, _ = safe_normalize(base_motion(kin, contact_points), fallback=kin.pivot_axis)
+    return u_b
