@@ -21,6 +21,7 @@ class Entity:
     arrivals_ns: list[int] = field(default_factory=list)
     texts: list[str] = field(default_factory=list)
     scalars: list[float] = field(default_factory=list)
+    series_names: list[str] = field(default_factory=list)
 
 
 def _ns(col: pa.Array) -> list[int]:
@@ -38,6 +39,8 @@ def read_rrd(path: str | Path, content: str = "/rg/**") -> tuple[list, dict[str,
         ent.components.update(n for n in names if ":" in n)
         if chunk.is_static:
             ent.static_rows += chunk.num_rows
+            if "SeriesLines:names" in names:
+                ent.series_names = rb.column("SeriesLines:names").to_pylist()[-1]
             continue
         ent.rows += chunk.num_rows
         if "stamp" in names:

@@ -18,7 +18,6 @@ from rg_recorder.core import (
     DEFAULT_BOX_SIZE_M,
     LogOp,
     Mapper,
-    ScalarOp,
     Status,
     entity_path,
     message_ops,
@@ -31,12 +30,23 @@ H = math.sqrt(0.5)
 POSE = Pose((0.001, -0.002, 0.003), (H, 0.0, 0.0, H))
 
 
-def scalars(ops) -> dict[str, float]:
-    return {o.path: o.value for o in ops if isinstance(o, ScalarOp)}
+def scalars(ops) -> dict[str, list[float]]:
+    """path -> the values of its (temporal) Scalars row."""
+    out = {}
+    for o in ops:
+        for a in o.archetypes:
+            if isinstance(a, rr.Scalars) and not o.static:
+                out[o.path] = a.scalars.as_arrow_array().to_numpy().tolist()
+    return out
+
+
+def series_names(ops) -> dict[str, list[str]]:
+    return {o.path: a.names.as_arrow_array().to_pylist() for o in ops for a in o.archetypes if isinstance(a, rr.SeriesLines)}
 
 
 def logs(ops) -> dict[str, LogOp]:
-    return {o.path: o for o in ops if isinstance(o, LogOp)}
+    """path -> its temporal LogOp (statics left out)."""
+    return {o.path: o for o in ops if not o.static}
 
 
 def archetype(op: LogOp, cls):
@@ -61,19 +71,21 @@ def test_roller_state_one_series_per_joint_and_field():
     vel = tuple(-0.1 * i for i in range(12))
     eff = tuple(0.5 * i for i in range(12))
     key = keys.state_rollers(HAND)
-    s = scalars(message_ops(key, m.RollerState(T0, pos, vel, eff)))
-    assert len(s) == 36
-    for i, name in enumerate(JOINT_NAMES):
-        assert s[f"/{key}/position/{name}"] == pytest.approx(pos[i])
-        assert s[f"/{key}/velocity/{name}"] == pytest.approx(vel[i])
-        assert s[f"/{key}/effort/{name}"] == pytest.approx(eff[i])
-    assert len(scalars(message_ops(key, m.RollerState(T0, pos, vel)))) == 24
+    ops = message_ops(key, m.RollerState(T0, pos, vel, eff))
+    s = scalars(ops)
+    assert s == {f"/{key}/position": pytest.approx(pos), f"/{key}/velocity": pytest.approx(vel), f"/{key}/effort": pytest.approx(eff)}
+    names = series_names(ops)
+    assert names == {p: list(JOINT_NAMES) for p in s}  # one named series per joint
+    assert all(o.static for o in ops if o.path in names and isinstance(o.archetypes[0], rr.SeriesLines))
+    assert set(scalars(message_ops(key, m.RollerState(T0, pos, vel)))) == {f"/{key}/position", f"/{key}/velocity"}
 
 
 def test_joint_command_subset():
     key = keys.cmd_joints(HAND)
-    s = scalars(message_ops(key, m.JointCommand(T0, ("A_pivot", "D_base"), (0.5, 0.01))))
-    assert s == {f"/{key}/position/A_pivot": 0.5, f"/{key}/position/D_base": 0.01}
+    (vals,) = scalars(message_ops(key, m.JointCommand(T0, ("A_pivot", "D_base"), (0.5, 0.01)))).values()
+    by_name = dict(zip(JOINT_NAMES, vals))
+    assert by_name["A_pivot"] == 0.5 and by_name["D_base"] == 0.01
+    assert sum(math.isnan(v) for v in vals) == 10  # joints not commanded are gaps
 
 
 def test_object_pose_transform_quaternion_is_xyzw_and_box():
@@ -88,7 +100,8 @@ def test_object_pose_transform_quaternion_is_xyzw_and_box():
     box = archetype(lg[f"/{key}/box"], rr.Boxes3D)
     assert box.half_sizes.as_arrow_array().to_pylist()[0] == pytest.approx([s / 2 for s in DEFAULT_BOX_SIZE_M])
     s = scalars(ops)
-    assert [s[f"/{key}/pos_m/{a}"] for a in "xyz"] == pytest.approx(POSE.pos_m)
+    assert s[f"/{key}/pos_m"] == pytest.approx(POSE.pos_m)
+    assert series_names(ops)[f"/{key}/pos_m"] == ["x", "y", "z"]
     assert f"/{key}/box" not in logs(message_ops(key, m.ObjectPose(T0, POSE), box_size_m=None))
 
 
@@ -98,9 +111,11 @@ def test_mapper_box_size_from_object_and_only_on_change():
     wire = m.ObjectPose(T0, POSE, "sim").to_wire()
     first = mp.map_sample(key, codec.encode(m.ObjectPose(T0, POSE, "sim")), T0 + 1)
     lg = logs(first.ops)
-    assert f"/{key}/box" in lg and any(o.static for o in logs(first.ops).values())  # static axes once
+    statics = {(o.path, type(o.archetypes[0]).__name__) for o in first.ops if o.static}
+    assert statics == {(f"/{key}", "TransformAxes3D"), (f"/{key}/pos_m", "SeriesLines")}
+    assert f"/{key}/box" in lg
     again = mp.map_sample(key, codec.encode(m.ObjectPose(T0 + 0.1, POSE, "sim")), T0 + 1)
-    assert f"/{key}/box" not in logs(again.ops) and not any(o.static for o in logs(again.ops).values())
+    assert f"/{key}/box" not in logs(again.ops) and not any(o.static for o in again.ops)  # statics once
     # an extra "object" field (allowed by the contract) names the object: the box changes
     mug = msgpack.packb({**wire, "object": "mug"})
     changed = logs(mp.map_sample(key, mug, T0 + 2).ops)
@@ -124,7 +139,7 @@ def test_progress_and_log_events():
     ops = message_ops(key, m.ProgressEvent(T0, "waypoint", 2, 5, 0.003, 0.1, 120, "ok"))
     text, level = text_of(logs(ops)[f"/{key}"])
     assert "waypoint 2/5" in text and level == "INFO"
-    assert scalars(ops) == {f"/{key}/pos_error_m": 0.003, f"/{key}/orientation_error": 0.1, f"/{key}/waypoint_index": 2.0}
+    assert scalars(ops) == {f"/{key}/pos_error_m": [0.003], f"/{key}/orientation_error": [0.1], f"/{key}/waypoint_index": [2.0]}
     lkey = keys.event_log("controller", HAND)
     text, level = text_of(logs(message_ops(lkey, m.LogEvent(T0, "warning", "holding: stale state")))[f"/{lkey}"])
     assert (text, level) == ("holding: stale state", "WARN")

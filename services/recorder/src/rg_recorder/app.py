@@ -25,8 +25,9 @@ log = logging.getLogger("rg.recorder")
 
 QUEUE_MAX = 200_000
 """Samples waiting for the worker; beyond this they are counted as dropped."""
-BATCH_WINDOW_S = 0.05
-"""The worker gathers samples this long after the first of a batch (fewer, larger writes)."""
+BATCH_WINDOW_S = 0.0
+"""Optional wait after the first sample of a batch (0: write what is queued at once; Rerun's
+own batcher packs rows into chunks, so waiting buys nothing but latency)."""
 BATCH_MAX = 5000
 POLL_S = 0.1
 JOIN_TIMEOUT_S = 30.0

@@ -5,12 +5,15 @@ No Zenoh, no I/O, no wall clock: every time comes in as an argument. The imperat
 
 Mapping (entity path = ``"/" + key``, each key chunk escaped for Rerun):
 
-* ``RollerState``  -> one scalar series per joint and field:
-  ``/<key>/position/<joint>``, ``/<key>/velocity/<joint>`` (and ``/<key>/effort/<joint>``).
-* ``JointCommand`` -> ``/<key>/position/<joint>`` (and ``velocity``) for the commanded joints.
+* ``RollerState``  -> ``/<key>/position``, ``/<key>/velocity`` (and ``/<key>/effort``): one
+  ``Scalars`` row of 12 values per message, i.e. one scalar series per joint, named by a
+  static ``SeriesLines(names=JOINT_NAMES)``. (One entity per field instead of one per joint:
+  12x fewer log calls, ~15x faster and ~11x smaller files; see the README.)
+* ``JointCommand`` -> ``/<key>/position`` (and ``velocity``): 12 values in spec order, NaN
+  for the joints a command does not name.
 * ``ObjectPose``   -> ``Transform3D`` at ``/<key>`` (quaternion converted to Rerun's xyzw by
-  :func:`rg_common.geometry.wxyz_to_xyzw`), scalar series ``/<key>/pos_m/{x,y,z}``, and a
-  ``Boxes3D`` of the object's size at ``/<key>/box`` (logged when the size changes).
+  :func:`rg_common.geometry.wxyz_to_xyzw`) with static axes, series ``/<key>/pos_m`` (x, y,
+  z), and a ``Boxes3D`` of the object's size at ``/<key>/box`` (logged when the size changes).
 * ``ProgressEvent`` -> ``TextLog`` at ``/<key>`` plus scalars ``pos_error_m``,
   ``orientation_error``, ``waypoint_index`` below it.
 * ``LogEvent``     -> ``TextLog`` with the event's level at ``/<key>``.
@@ -30,7 +33,7 @@ import math
 from collections import Counter
 from dataclasses import dataclass, field
 from enum import Enum
-from typing import Any, Union
+from typing import Any
 
 import numpy as np
 import rerun as rr
@@ -38,6 +41,7 @@ import rerun as rr
 from rg_common import codec, keys
 from rg_common.errors import MessageError
 from rg_common.geometry import wxyz_to_xyzw
+from rg_common.hand import JOINT_INDEX, JOINT_NAMES
 from rg_common.messages import (
     JointCommand,
     LogEvent,
@@ -84,14 +88,6 @@ class Status(str, Enum):
 
 
 @dataclass(frozen=True)
-class ScalarOp:
-    """One sample of a scalar series (batched into ``send_columns`` by the writer)."""
-
-    path: str
-    value: float
-
-
-@dataclass(frozen=True)
 class LogOp:
     """One ``rec.log(path, *archetypes, static=static)``."""
 
@@ -100,7 +96,7 @@ class LogOp:
     static: bool = False
 
 
-Op = Union[ScalarOp, LogOp]
+Op = LogOp
 
 
 @dataclass(frozen=True)
@@ -122,8 +118,23 @@ def entity_path(key: str, *children: str) -> str:
     return "/" + "/".join(rr.escape_entity_path_part(p) for p in parts)
 
 
-def _series(path: str, field_name: str, names, values) -> list[ScalarOp]:
-    return [ScalarOp(entity_path(path, field_name, n), float(v)) for n, v in zip(names, values)]
+def _series(key: str, field_name: str, names, values) -> list[Op]:
+    """One row of len(values) scalars at ``/<key>/<field>`` and the series' names (static)."""
+    path = entity_path(key, field_name)
+    return [LogOp(path, (rr.Scalars(np.asarray(values, dtype=np.float64)),)),
+            LogOp(path, (rr.SeriesLines(names=list(names)),), static=True)]
+
+
+def _scalar(key: str, field_name: str, value: float) -> LogOp:
+    return LogOp(entity_path(key, field_name), (rr.Scalars(float(value)),))
+
+
+def _full_vector(names, values) -> np.ndarray:
+    """Values of named joints spread over the 12 joints in spec order, NaN elsewhere."""
+    out = np.full(len(JOINT_NAMES), np.nan)
+    for n, v in zip(names, values):
+        out[JOINT_INDEX[n]] = v
+    return out
 
 
 def _text(path: str, text: str, level: str) -> LogOp:
@@ -170,9 +181,9 @@ def _roller_state(key: str, msg: RollerState) -> list[Op]:
 
 
 def _joint_command(key: str, msg: JointCommand) -> list[Op]:
-    ops: list[Op] = _series(key, POSITION, msg.names, msg.position)
+    ops: list[Op] = _series(key, POSITION, JOINT_NAMES, _full_vector(msg.names, msg.position))
     if msg.velocity is not None:
-        ops += _series(key, VELOCITY, msg.names, msg.velocity)
+        ops += _series(key, VELOCITY, JOINT_NAMES, _full_vector(msg.names, msg.velocity))
     return ops
 
 
@@ -182,6 +193,7 @@ def _object_pose(key: str, msg: ObjectPose, box_size_m: tuple[float, float, floa
     ops: list[Op] = [
         LogOp(path, (rr.Transform3D(translation=list(msg.pose.pos_m), quaternion=rr.Quaternion(xyzw=q_xyzw)),)),
     ]
+    ops.append(LogOp(path, (rr.TransformAxes3D(POSE_AXIS_LENGTH_M),), static=True))
     ops += _series(key, POS_M, AXES, msg.pose.pos_m)
     if box_size_m is not None:
         half = [0.5 * s for s in box_size_m]
@@ -197,9 +209,9 @@ def _progress(key: str, msg: ProgressEvent) -> list[Op]:
         text += f" ({msg.detail})"
     return [
         _text(path, text, LEVEL_INFO),
-        ScalarOp(entity_path(key, "pos_error_m"), msg.pos_error_m),
-        ScalarOp(entity_path(key, "orientation_error"), msg.orientation_error),
-        ScalarOp(entity_path(key, "waypoint_index"), float(msg.waypoint_index)),
+        _scalar(key, "pos_error_m", msg.pos_error_m),
+        _scalar(key, "orientation_error", msg.orientation_error),
+        _scalar(key, "waypoint_index", msg.waypoint_index),
     ]
 
 
@@ -254,13 +266,15 @@ class Mapper:
     """Decodes samples of one hand and maps them to :class:`Mapped` records.
 
     Its only state: the box size last drawn per pose key (a box is logged when it changes),
-    the pose keys already given their static axes, and counters per :class:`Status`.
+    the static parts already logged (series names, axes: once per entity), and counters per
+    :class:`Status`.
     """
 
     hand: str = keys.DEFAULT_HAND
     default_object: str | None = None
     counts: Counter = field(default_factory=Counter)
     _box_sizes: dict[str, tuple[float, float, float]] = field(default_factory=dict)
+    _statics: set[tuple[str, str]] = field(default_factory=set)
 
     def _done(self, m: Mapped) -> Mapped:
         self.counts[m.status] += 1
@@ -288,16 +302,23 @@ class Mapper:
         return self._done(Mapped(key, _stamp(msg, arrival_s), arrival_s, tuple(self.message_ops(key, msg, raw))))
 
     def message_ops(self, key: str, msg: Message, raw: Any = None) -> list[Op]:
-        if not isinstance(msg, ObjectPose):
-            return message_ops(key, msg)
-        size = object_size_m(raw, msg, self.default_object)
-        first = key not in self._box_sizes
-        changed = self._box_sizes.get(key) != size
-        self._box_sizes[key] = size
-        ops = message_ops(key, msg, size if changed else None)
-        if first:
-            ops.append(LogOp(entity_path(key), (rr.TransformAxes3D(POSE_AXIS_LENGTH_M),), static=True))
-        return ops
+        """:func:`message_ops` with static parts only the first time and boxes on change."""
+        if isinstance(msg, ObjectPose):
+            size = object_size_m(raw, msg, self.default_object)
+            changed = self._box_sizes.get(key) != size
+            self._box_sizes[key] = size
+            ops = message_ops(key, msg, size if changed else None)
+        else:
+            ops = message_ops(key, msg)
+        out = []
+        for op in ops:
+            if op.static:
+                sig = (op.path, ",".join(type(a).__name__ for a in op.archetypes))
+                if sig in self._statics:
+                    continue
+                self._statics.add(sig)
+            out.append(op)
+        return out
 
     def map_liveliness(self, key: str, alive: bool, arrival_s: float) -> Mapped:
         service = keys.service_of_alive_key(key)

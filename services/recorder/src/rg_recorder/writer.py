@@ -1,8 +1,9 @@
 """Imperative shell around a Rerun ``RecordingStream``: sinks, batching, flushing.
 
-Scalar samples of a batch are grouped by entity and sent with one ``send_columns`` per entity
-(a Python ``rr.log`` costs ~50-80 us; a joint state has 24 series); everything else is
-``rr.log`` with both timelines set. One writer is used from one thread only.
+Every operation is one ``rr.log`` with both timelines set; Rerun's batcher packs the rows into
+chunks. (``send_columns`` per entity was tried: each call makes its own chunk, so with the
+small batches of a live recorder the file grew to ~6 MB per 1000 RollerStates.) One writer is
+used from one thread only.
 """
 
 from __future__ import annotations
@@ -11,10 +12,9 @@ import logging
 from collections.abc import Iterable
 from dataclasses import dataclass
 
-import numpy as np
 import rerun as rr
 
-from .core import ARRIVAL_TIMELINE, STAMP_TIMELINE, LogOp, Mapped, ScalarOp
+from .core import ARRIVAL_TIMELINE, STAMP_TIMELINE, Mapped
 
 log = logging.getLogger("rg.recorder")
 
@@ -71,22 +71,12 @@ class RerunWriter:
     def __init__(self, rec: rr.RecordingStream):
         self.rec = rec
         self.rows = 0
-        """Rows written (scalar samples plus log calls)."""
+        """Log calls made (one row each)."""
 
     def write(self, batch: Iterable[Mapped]) -> None:
-        columns: dict[str, tuple[list[float], list[float], list[float]]] = {}
         last_times: tuple[float, float] | None = None
         for m in batch:
             for op in m.ops:
-                if isinstance(op, ScalarOp):
-                    col = columns.get(op.path)
-                    if col is None:
-                        col = columns[op.path] = ([], [], [])
-                    col[0].append(m.stamp_s)
-                    col[1].append(m.arrival_s)
-                    col[2].append(op.value)
-                    continue
-                assert isinstance(op, LogOp)
                 if op.static:
                     self.rec.log(op.path, *op.archetypes, static=True)
                 else:
@@ -96,14 +86,6 @@ class RerunWriter:
                         last_times = (m.stamp_s, m.arrival_s)
                     self.rec.log(op.path, *op.archetypes)
                 self.rows += 1
-        for path, (stamps, arrivals, values) in columns.items():
-            self.rec.send_columns(
-                path,
-                indexes=[rr.TimeColumn(STAMP_TIMELINE, timestamp=np.asarray(stamps)),
-                         rr.TimeColumn(ARRIVAL_TIMELINE, timestamp=np.asarray(arrivals))],
-                columns=rr.Scalars.columns(scalars=np.asarray(values, dtype=np.float64)),
-            )
-            self.rows += len(values)
 
     def flush(self, timeout_s: float = FLUSH_TIMEOUT_S) -> None:
         self.rec.flush(timeout_sec=timeout_s)
