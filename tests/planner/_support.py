@@ -5,7 +5,6 @@ from __future__ import annotations
 import math
 
 import numpy as np
-
 from rg_common.geometry import Pose, quat_from_axis_angle, quat_mul, random_quat
 from rg_common.hand import WORKSPACE_HALF_EXTENT_M
 from rg_planner.core import PlannerConfig

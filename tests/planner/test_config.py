@@ -6,7 +6,6 @@ import dataclasses
 import math
 
 import pytest
-
 from rg_common.hand import WORKSPACE_HALF_EXTENT_M
 from rg_planner.core import DIRECTIONS, PlannerConfig
 

@@ -6,6 +6,14 @@ from rg_planner.core.rrt import PlanResult, RestartStats, TreeTrace, plan
 from rg_planner.core.scorer import ConstantScorer, Scorer, SmoothScorer, ThresholdScorer
 
 __all__ = [
-    "DIRECTIONS", "PlannerConfig", "PlanResult", "RestartStats", "TreeTrace", "plan",
-    "Scorer", "ThresholdScorer", "SmoothScorer", "ConstantScorer",
+    "DIRECTIONS",
+    "ConstantScorer",
+    "PlanResult",
+    "PlannerConfig",
+    "RestartStats",
+    "Scorer",
+    "SmoothScorer",
+    "ThresholdScorer",
+    "TreeTrace",
+    "plan",
 ]

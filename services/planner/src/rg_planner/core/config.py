@@ -59,8 +59,9 @@ class PlannerConfig:
     Algorithm 1 has no such step (its shortest path is 2 edges, matching their code's accepted
     path lengths of 2..8); their code does check but then discards 1-edge paths."""
     max_path_edges: int | None = 8
-    """Goal connections that would give a longer path are not taken (the search goes on).
-    their code: paths over 8 edges count as failures. None: no limit."""
+    """Goal connections that would give a longer path are not taken (the search goes on), and
+    nodes too deep to lead to such a connection are not chosen as p_near. their code: paths over
+    8 edges count as failures. None: no limit (Algorithm 1 as written)."""
     skip_repeated_goal_expansion: bool = True
     """When the candidate is the goal and its nearest node was already expanded toward the goal,
     skip the (identical) expansion. Same outcome as Algorithm 1 with a deterministic classifier,

@@ -20,19 +20,30 @@ and the first success in Algorithm 1's order (direction, then step) wins, with t
 it dropped, so the tree and the path are what the sequential algorithm gives. At most
 ``len(directions) + 1`` calls per iteration (2 with ``batch_directions``).
 
+Where the paper leaves room (see PlannerConfig for the values):
+- no direct start -> goal check before the loop (Algorithm 1 has none; ``direct_connect_first``);
+- a rejected candidate uses up its iteration (line 8 is ``continue``), although the text says
+  "resample";
+- "reachable" is ``score > threshold`` (lines 13, 15), strictly;
+- a step that lands on the goal itself ends the search without a goal check of the goal against
+  itself; steps never go past the candidate;
+- restarts, edge robustness and the path-length limit come from the authors' code, not the paper.
+
 Nothing here logs, reads the wall clock (the clock is injected) or touches global RNG state.
 """
 
 from __future__ import annotations
 
+import itertools
 import math
 import time
+from collections.abc import Callable
 from dataclasses import dataclass, field
-from typing import Any, Callable
+from typing import Any
 
 import numpy as np
-
 from rg_common.geometry import Pose, quat_from_rotvec, quat_mul, random_quat
+
 from rg_planner.core.config import (
     DIRECTION_ROTATION,
     DIRECTION_TRANSLATION,
@@ -180,9 +191,16 @@ class _Tree:
         self.n += m
 
     def nearest(self, target: np.ndarray, cfg: PlannerConfig) -> int:
+        """NEARESTNODE under eq. 1. With ``max_path_edges`` set, nodes deeper than
+        ``max_path_edges - 2`` are skipped (the root never is): no child of theirs could connect to
+        the goal within the limit, and their own goal check ran when they were added."""
         p = self.poses[: self.n]
         d = weighted_distance(p[:, POS], p[:, QUAT], target[POS], target[QUAT],
                               cfg.metric_pos_scale_m, cfg.metric_rot_scale)
+        if cfg.max_path_edges is not None:
+            too_deep = self.depths[: self.n] > cfg.max_path_edges - 2
+            too_deep[0] = False
+            d = np.where(too_deep, np.inf, d)
         return int(np.argmin(d))
 
     def chain(self, index: int) -> list[int]:
@@ -285,11 +303,6 @@ def _search(start: np.ndarray, goal: np.ndarray, score: _CountingScorer, cfg: Pl
     def edges_ok(depth_of_parent: int, extra: int) -> bool:
         return cfg.max_path_edges is None or depth_of_parent + extra <= cfg.max_path_edges
 
-    if cfg.direct_connect_first:
-        s = float(score(start[None, :], goal[None, :])[0])
-        if s > thr:
-            return finish(0, None, math.nan, s, 0)
-
     expanded_toward_goal: set[int] = set()
     for k in range(1, cfg.max_iterations + 1):
         if clock() >= deadline:
@@ -303,10 +316,10 @@ def _search(start: np.ndarray, goal: np.ndarray, score: _CountingScorer, cfg: Pl
             cand = np.concatenate([rng.uniform(-half, half), random_quat(rng)])
         near_i = tree.nearest(cand, cfg)
         near = tree.poses[near_i].copy()
-        if not to_goal and cfg.p_reject > 0.0:
-            if rho_to_goal(cand) > rho_to_goal(near) and rng.random() < cfg.p_reject:
-                run.rejections += 1
-                continue
+        farther = not to_goal and cfg.p_reject > 0.0 and rho_to_goal(cand) > rho_to_goal(near)
+        if farther and rng.random() < cfg.p_reject:  # REJECTCANDIDATE
+            run.rejections += 1
+            continue
         if to_goal and cfg.skip_repeated_goal_expansion:
             if near_i in expanded_toward_goal:
                 continue
@@ -321,7 +334,7 @@ def _search(start: np.ndarray, goal: np.ndarray, score: _CountingScorer, cfg: Pl
             flat = np.vstack(steps)
             flat_scores = score(np.broadcast_to(near, flat.shape).copy(), flat)
             bounds = np.cumsum([0] + [s.shape[0] for s in steps])
-            step_scores = [flat_scores[a:b] for a, b in zip(bounds[:-1], bounds[1:])]
+            step_scores = [flat_scores[a:b] for a, b in itertools.pairwise(bounds)]
         else:
             step_scores = [score(np.broadcast_to(near, s.shape).copy(), s) for s in steps]
         cuts = [_cut(sc, thr) for sc in step_scores]
@@ -373,18 +386,18 @@ def _rank_key(scores: np.ndarray, index: int) -> tuple[float, int, int]:
     return (-float(scores.min()), int(scores.shape[0]), index)
 
 
-def _already_there(start: Pose, goal: Pose, start_row: np.ndarray, goal_row: np.ndarray,
-                   elapsed_s: float) -> PlanResult:
-    """Start and goal coincide (within goal_tolerance): the 1-edge path of no motion, score 1 by
-    definition (the classifier never saw such pairs: data generation skips them)."""
+def _one_edge(start: Pose, goal: Pose, start_row: np.ndarray, goal_row: np.ndarray, edge_score: float,
+              calls: int, elapsed_s: float) -> PlanResult:
+    """The 1-edge path start -> goal (no tree search), as a result."""
     poses = np.vstack([start_row, goal_row])
-    trace = TreeTrace(poses, np.array([ROOT_PARENT, 0]), np.array([math.nan, 1.0]),
+    trace = TreeTrace(poses, np.array([ROOT_PARENT, 0]), np.array([math.nan, edge_score]),
                       np.zeros(2, dtype=np.int64), np.array([0, 1]), (0, 1))
-    stats = RestartStats(index=0, found=True, iterations=0, nodes=1, rejections=0, scorer_calls=0,
-                         pairs_scored=0, edges=1, min_edge_score=1.0, timed_out=False)
-    return PlanResult(found=True, waypoints=(start, goal), edge_scores=(1.0,), nominal_edge_scores=(1.0,),
-                      iterations=0, nodes=1, planning_time_s=elapsed_s, scorer_calls=0, pairs_scored=0,
-                      timed_out=False, best_restart=0, restarts=(stats,), traces=(trace,))
+    stats = RestartStats(index=0, found=True, iterations=0, nodes=1, rejections=0, scorer_calls=calls,
+                         pairs_scored=calls, edges=1, min_edge_score=edge_score, timed_out=False)
+    return PlanResult(found=True, waypoints=(start, goal), edge_scores=(edge_score,),
+                      nominal_edge_scores=(edge_score,), iterations=0, nodes=1, planning_time_s=elapsed_s,
+                      scorer_calls=calls, pairs_scored=calls, timed_out=False, best_restart=0,
+                      restarts=(stats,), traces=(trace,))
 
 
 # ------------------------------------------------------------------------------ entry point
@@ -408,7 +421,13 @@ def plan(start: Pose, goal: Pose, scorer: Scorer, cloud: Any = None, config: Pla
     counter = _CountingScorer(scorer, cloud)
     if float(weighted_distance(start_row[POS], start_row[QUAT], goal_row[POS], goal_row[QUAT],
                                cfg.metric_pos_scale_m, cfg.metric_rot_scale)) <= cfg.goal_tolerance:
-        return _already_there(start, goal, start_row, goal_row, float(clock() - t0))
+        # no motion: score 1 by definition (the classifier never saw such pairs; data generation
+        # skips pairs already within tolerance)
+        return _one_edge(start, goal, start_row, goal_row, 1.0, 0, float(clock() - t0))
+    if cfg.direct_connect_first:  # not in Algorithm 1: off by default
+        direct = float(counter(start_row[None, :], goal_row[None, :])[0])
+        if direct > cfg.threshold:
+            return _one_edge(start, goal, start_row, goal_row, direct, 1, float(clock() - t0))
     runs: list[_Run] = []
     ranking: list[np.ndarray | None] = []
     stats: list[RestartStats] = []
