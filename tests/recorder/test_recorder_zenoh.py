@@ -13,6 +13,8 @@ from rg_common import codec, keys
 from rg_common import messages as m
 from rg_common.geometry import Pose
 from rg_common.hand import JOINT_NAMES
+from rg_recorder.app import PUT, Item, Recorder
+from rg_recorder.writer import RerunWriter, SinkOptions, open_recording
 from tests.recorder.rrd import NS_PER_S, read_rrd
 from tests.zenoh_helpers import client, python_module, router, stop, wait_for
 
@@ -115,3 +117,27 @@ def test_recording_of_real_zenoh_traffic(tmp_path):
     assert [t.split(" (")[0] for t in ents["/" + keys.alive("testpub", HAND)].texts] == ["testpub appeared", "testpub vanished"]
     notes = ents["/" + keys.event_log("recorder", HAND)].texts
     assert notes[-1].startswith("stopped:") and f"{N_ROLLERS + M_POSES} ok" in notes[-1], notes
+
+
+def test_stop_deadline_counts_unwritten_samples(tmp_path):
+    """In-process: a backlog that cannot be written before the stop deadline is counted and
+    noted in the recording, and the file is still complete."""
+    out = tmp_path / "deadline.rrd"
+    with router() as ep, client(ep) as s:
+        rec = open_recording("rg_test", "deadline", SinkOptions(out=str(out)))
+        writer = RerunWriter(rec)
+        recorder = Recorder(s, HAND, writer)
+        try:
+            recorder.start()
+            payload = codec.encode(roller(0))
+            for i in range(20_000):
+                recorder._enqueue(Item(PUT, keys.state_rollers(HAND), payload, T0 + i))
+            recorder.stop(drain_timeout_s=0.0)
+        finally:
+            writer.close()
+    assert recorder.dropped_at_stop > 0
+    _, ents = read_rrd(out)
+    written = ents["/" + keys.state_rollers(HAND) + "/position"].rows
+    assert written + recorder.dropped_at_stop == 20_000
+    notes = ents["/" + keys.event_log("recorder", HAND)].texts
+    assert any("not written" in t for t in notes) and notes[-1].endswith(f"{recorder.dropped_at_stop} dropped")

@@ -10,7 +10,7 @@ import sys
 from rg_common.objects import OBJECT_NAMES
 from rg_common.runtime import ServiceNode, run_service, service_arg_parser
 
-from .app import Recorder
+from .app import STOP_DRAIN_S, Recorder
 from .core import Mapper
 from .writer import DEFAULT_APPLICATION_ID, DEFAULT_GRPC_PORT, DEFAULT_WEB_PORT, RerunWriter, SinkOptions, open_recording
 
@@ -35,6 +35,8 @@ def build_parser() -> argparse.ArgumentParser:
                    help="Rerun recording id; give the same one to other loggers to share one recording (default: random)")
     g.add_argument("--object", default=None, choices=OBJECT_NAMES,
                    help="object whose box is drawn at poses that do not name one (default: the cube's size)")
+    p.add_argument("--stop-drain-s", type=float, default=STOP_DRAIN_S,
+                   help="at stop, write queued samples for at most this long (default: %(default)s)")
     return p
 
 
@@ -56,7 +58,7 @@ def run(node: ServiceNode, args: argparse.Namespace) -> None:
         node.wait()
     finally:
         try:
-            recorder.stop()
+            recorder.stop(args.stop_drain_s)
         finally:
             writer.close()
     if args.out:

@@ -28,9 +28,13 @@ QUEUE_MAX = 200_000
 BATCH_WINDOW_S = 0.0
 """Optional wait after the first sample of a batch (0: write what is queued at once; Rerun's
 own batcher packs rows into chunks, so waiting buys nothing but latency)."""
-BATCH_MAX = 5000
+BATCH_MAX = 1000
+"""Samples per write at most (~0.2 s of work), so the stop deadline is kept closely."""
 POLL_S = 0.1
-JOIN_TIMEOUT_S = 30.0
+STOP_DRAIN_S = 1.5
+"""At stop, queued samples are written for at most this long; the rest is counted as dropped
+(the launcher SIGKILLs after 2.5 s, and a killed recorder leaves an .rrd without footer)."""
+JOIN_TIMEOUT_S = 10.0
 
 PUT, DELETE, ALIVE, GONE = "put", "delete", "alive", "gone"
 
@@ -59,6 +63,8 @@ class Recorder:
         self._dropped_reported = 0
         self.received = 0
         self._stop = threading.Event()
+        self._drain_deadline = float("inf")
+        self.dropped_at_stop = 0
         self._subs: list = []
         self._worker: threading.Thread | None = None
         self.write_errors = 0
@@ -89,8 +95,10 @@ class Recorder:
         log.info("recording %s", keys.all_keys(self.hand))
         return self
 
-    def stop(self) -> None:
-        """Undeclare the subscribers, write what is queued, then leave the writer open."""
+    def stop(self, drain_timeout_s: float = STOP_DRAIN_S) -> None:
+        """Undeclare the subscribers, write what is queued (for at most ``drain_timeout_s``),
+        then leave the writer open for the caller to close."""
+        self._drain_deadline = time.monotonic() + drain_timeout_s
         for sub in reversed(self._subs):
             try:
                 sub.undeclare()
@@ -103,9 +111,13 @@ class Recorder:
             if self._worker.is_alive():
                 log.error("writer thread did not finish within %.0f s", JOIN_TIMEOUT_S)
             self._worker = None
+        if self.dropped_at_stop:
+            log.warning("%d queued samples not written: stop deadline of %.1f s", self.dropped_at_stop, drain_timeout_s)
+            self._write([self.mapper.note("warning", f"{self.dropped_at_stop} queued samples not written: stop deadline {drain_timeout_s:.1f} s", self.clock())])
         self._report_drops()
-        self._write([self.mapper.note("info", f"stopped: {self.mapper.summary()}; {self.dropped} dropped", self.clock())])
-        log.info("recorded %s; %d dropped", self.mapper.summary(), self.dropped)
+        lost = self.dropped + self.dropped_at_stop
+        self._write([self.mapper.note("info", f"stopped: {self.mapper.summary()}; {lost} dropped", self.clock())])
+        log.info("recorded %s; %d dropped", self.mapper.summary(), lost)
 
     # ------------------------------------------------------------ worker side
     def _write(self, batch: list[Mapped]) -> None:
@@ -157,3 +169,10 @@ class Recorder:
             except Exception:  # keep recording whatever comes next
                 self.write_errors += 1
                 log.exception("writing %d samples to Rerun failed", len(batch))
+            if self._stop.is_set() and time.monotonic() > self._drain_deadline:
+                while True:
+                    try:
+                        self.queue.get_nowait()
+                    except queue.Empty:
+                        return
+                    self.dropped_at_stop += 1

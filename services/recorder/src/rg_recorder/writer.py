@@ -23,7 +23,7 @@ SPAWN_PORT = 9876
 """gRPC port of a spawned native viewer (Rerun's default)."""
 DEFAULT_GRPC_PORT = 9876
 DEFAULT_WEB_PORT = 9090
-FLUSH_TIMEOUT_S = 10.0
+FLUSH_TIMEOUT_S = 3.0
 
 
 @dataclass(frozen=True)
@@ -91,8 +91,14 @@ class RerunWriter:
         self.rec.flush(timeout_sec=timeout_s)
 
     def close(self) -> None:
-        """Flush everything and close all sinks (writes the .rrd footer)."""
+        """Flush everything and close all sinks (writes the .rrd footer).
+
+        A sink that cannot take the data (a viewer that never answered) is reported, not
+        raised: the file sink is complete either way.
+        """
         try:
             self.flush()
+        except Exception as e:  # rerun raises RuntimeError when a gRPC sink never connected
+            log.warning("flush incomplete: %s", e)
         finally:
             self.rec.disconnect()
