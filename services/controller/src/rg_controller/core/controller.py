@@ -8,7 +8,8 @@ returned; no clock, no RNG, no I/O.
 Targets. Pivots are set absolutely (the aim, at most ``pivot_step_limit_rad`` from the
 measured pivot). Base and roller targets *accumulate* from the previous command, as the
 authors' action scaling does, so the grasp squeeze (the base target's lead over the measured
-angle) survives from step to step; the lead is clamped (``max_*_lead``) against wind-up.
+angle) survives from step to step; increments never push a target more than ``max_*_lead``
+from the measurement (anti wind-up), and a target already beyond is held, not dragged back.
 
 Hold. A hold command (the previous targets, else the measured joints) is returned, with
 ``info.hold`` set, when an input is non-finite, a quaternion has zero norm, or the episode
@@ -203,9 +204,8 @@ def step(
     # accumulate on the previous command, clamp the lead over the measurement
     prev = state.targets if state.targets is not None and np.all(np.isfinite(state.targets)) else q
     base_lead = np.where(IS_PALM, config.max_palm_lead_m, config.max_base_lead_rad)
-    base_cmd = np.clip(prev[BASE_IDX] + d_base, kin.base - base_lead, kin.base + base_lead)
-    roller_cmd = np.clip(prev[ROLLER_IDX] + d_roller, kin.roller - config.max_roller_lead_rad,
-                         kin.roller + config.max_roller_lead_rad)
+    base_cmd = _clamp_lead(prev[BASE_IDX], d_base, kin.base, base_lead)
+    roller_cmd = _clamp_lead(prev[ROLLER_IDX], d_roller, kin.roller, config.max_roller_lead_rad)
 
     targets = np.empty(hand.N_JOINTS)
     targets[BASE_IDX], targets[PIVOT_IDX], targets[ROLLER_IDX] = base_cmd, pivot_cmd, roller_cmd
@@ -219,6 +219,14 @@ def step(
         return _hold(q, state, tracker, "internal non-finite value", e_p, e_q)
     new_state = ControllerState(targets=targets, tracker=tracker, sphere_offset_obj_m=offset, sphere_radius_m=radius_ref)
     return targets, new_state, info
+
+
+def _clamp_lead(previous: np.ndarray, increment: np.ndarray, measured: np.ndarray, lead: np.ndarray | float) -> np.ndarray:
+    """previous + increment, not pushed beyond measured +- lead; a target already outside the
+    band (e.g. the joint was pushed away) is not dragged toward the measurement either."""
+    lo = np.minimum(previous, measured - lead)
+    hi = np.maximum(previous, measured + lead)
+    return np.clip(previous + increment, lo, hi)
 
 
 def _info_finite(info: StepInfo) -> bool:
