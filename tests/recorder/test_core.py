@@ -8,7 +8,6 @@ import msgpack
 import numpy as np
 import pytest
 import rerun as rr
-
 from rg_common import codec, keys
 from rg_common import messages as m
 from rg_common.geometry import Pose

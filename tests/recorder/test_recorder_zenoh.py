@@ -8,13 +8,13 @@ import subprocess
 import time
 
 import zenoh
-
 from rg_common import codec, keys
 from rg_common import messages as m
 from rg_common.geometry import Pose
 from rg_common.hand import JOINT_NAMES
 from rg_recorder.app import PUT, Item, Recorder
 from rg_recorder.writer import RerunWriter, SinkOptions, open_recording
+
 from tests.recorder.rrd import NS_PER_S, read_rrd
 from tests.zenoh_helpers import client, python_module, router, stop, wait_for
 
@@ -52,7 +52,7 @@ def test_recording_of_real_zenoh_traffic(tmp_path):
                                 stdout=log_file, stderr=subprocess.STDOUT, start_new_session=True)
         pubs, token = [], None
         try:
-            alive = lambda: any(r.ok for r in s.liveliness().get(keys.alive("recorder", HAND), timeout=1.0))  # noqa: E731
+            alive = lambda: any(r.ok for r in s.liveliness().get(keys.alive("recorder", HAND), timeout=1.0))
             assert wait_for(alive, 30.0, poll_s=0.1), log_path.read_text()
             block = zenoh.CongestionControl.BLOCK
             rollers = s.declare_publisher(keys.state_rollers(HAND), congestion_control=block)
@@ -108,7 +108,7 @@ def test_recording_of_real_zenoh_traffic(tmp_path):
     # garbage: logged as text on the key's own entity, one row each, never dropped
     bad = ents[base]
     assert bad.rows == len(GARBAGE) and all("invalid RollerState" in t for t in bad.texts), bad.texts
-    assert "c1 c1" in bad.texts[0] or any("c1 c1" in t for t in bad.texts)
+    assert any("c1 c1" in t for t in bad.texts)  # hex preview of the non-MessagePack payload
     unknown = ents["/" + UNKNOWN_KEY]
     assert unknown.rows == 1 and "unknown key" in unknown.texts[0] and "00 01 02" in unknown.texts[0]
 

@@ -10,6 +10,7 @@ from rg_common.geometry import Pose
 from rg_common.hand import JOINT_NAMES
 from rg_recorder.core import Mapper
 from rg_recorder.writer import RerunWriter, SinkOptions, open_recording
+
 from tests.recorder.rrd import NS_PER_S, read_rrd
 
 HAND = "rg3"

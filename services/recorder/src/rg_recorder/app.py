@@ -15,7 +15,6 @@ from collections.abc import Callable
 from dataclasses import dataclass
 
 import zenoh
-
 from rg_common import keys
 
 from .core import Mapped, Mapper
@@ -86,7 +85,7 @@ class Recorder:
         kind = GONE if sample.kind == zenoh.SampleKind.DELETE else ALIVE
         self._enqueue(Item(kind, str(sample.key_expr), b"", self.clock()))
 
-    def start(self) -> "Recorder":
+    def start(self) -> Recorder:
         self._worker = threading.Thread(target=self._run, name="recorder-writer", daemon=True)
         self._worker.start()
         self._write([self.mapper.note("info", f"recording {keys.all_keys(self.hand)} and {keys.alive_all(self.hand)}", self.clock())])

@@ -37,7 +37,6 @@ from typing import Any
 
 import numpy as np
 import rerun as rr
-
 from rg_common import codec, keys
 from rg_common.errors import MessageError
 from rg_common.geometry import wxyz_to_xyzw
