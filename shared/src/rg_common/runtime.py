@@ -199,6 +199,18 @@ class ServiceNode:
             with query:
                 answer_query(query, key, request_cls, handler)
 
+    def watch_liveliness(self, key: str, on_change: Callable[[str, bool], None]) -> None:
+        """Call ``on_change(token_key, alive)`` for every token under ``key`` (history included)."""
+        assert self.session is not None
+
+        def cb(sample: zenoh.Sample) -> None:
+            try:
+                on_change(str(sample.key_expr), sample.kind == zenoh.SampleKind.PUT)
+            except Exception:
+                log.exception("liveliness handler for %s failed", key)
+
+        self._keep(self.session.liveliness().declare_subscriber(key, cb, history=True))
+
     def log_event(self, level: str, text: str) -> None:
         """Log locally and publish a LogEvent on ``event/<service>/log`` for the recorder."""
         getattr(log, level)(text)

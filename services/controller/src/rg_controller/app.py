@@ -1,0 +1,250 @@
+"""Controller service: runs the aim-and-roll core against whatever publishes ``state/rollers``.
+
+* Reads the newest ``state/rollers`` and ``state/object_pose`` (stale samples are refused).
+* Steps the core once per new ``state/rollers`` sample (the hand publishes at the control
+  rate, so the loop runs at 100 Hz in real time and keeps in step with a faster-than-real-time
+  sim), and publishes ``cmd/joints``.
+* Holds (publishes nothing, so the hand keeps its last targets) and says so on
+  ``event/controller/log`` when the state is older than ``--deadline-s`` or when two hand
+  backends (sim and hand_io) are alive at once.
+* Answers ``srv/manipulate``: straight to the goal (``use_planner: false``, the paper's
+  condition 3) or through the waypoints of ``srv/plan`` (conditions 1 and 2). Requests are
+  queued and served one at a time (one hand, one motion).
+* Progress events on ``event/controller/progress``.
+* The episode starts from the last full command seen on ``cmd/joints`` (e.g. the sim's grasp
+  squeeze), else from the measured joints.
+"""
+
+from __future__ import annotations
+
+import argparse
+import logging
+import threading
+import time
+from dataclasses import dataclass, replace
+
+import numpy as np
+import zenoh
+
+from rg_common import codec, hand, keys
+from rg_common.errors import MessageError
+from rg_common.geometry import Pose, pose_errors
+from rg_common.latest import Latest
+from rg_common.messages import (
+    ErrorReply,
+    JointCommand,
+    ManipulateReply,
+    ManipulateRequest,
+    ObjectPose,
+    PlanReply,
+    PlanRequest,
+    ProgressEvent,
+    RollerState,
+)
+from rg_common.runtime import ServiceNode
+
+from .core import ControllerConfig, Termination, init_state, step
+
+log = logging.getLogger("rg.controller")
+HAND_BACKENDS = ("sim", "hand_io")
+
+
+@dataclass(frozen=True)
+class ServiceConfig:
+    deadline_s: float = 0.1
+    """State older than this (or no new sample for this long) means hold."""
+    pose_deadline_s: float = 0.2
+    plan_timeout_s: float = 15.0
+    max_steps_per_waypoint: int = 600
+    max_steps_total: int = 6000
+
+
+def add_args(p: argparse.ArgumentParser) -> None:
+    p.add_argument("--deadline-s", type=float, default=ServiceConfig.deadline_s,
+                   help="hold when the hand state is older than this (default: %(default)s s)")
+    p.add_argument("--pose-deadline-s", type=float, default=ServiceConfig.pose_deadline_s,
+                   help="hold when the object pose is older than this (default: %(default)s s)")
+    p.add_argument("--max-steps-per-waypoint", type=int, default=ServiceConfig.max_steps_per_waypoint,
+                   help="control-step budget of each waypoint (default: %(default)s)")
+    p.add_argument("--plan-timeout-s", type=float, default=ServiceConfig.plan_timeout_s,
+                   help="how long to wait for srv/plan (default: %(default)s s)")
+
+
+def service_config_from_args(args: argparse.Namespace) -> ServiceConfig:
+    return ServiceConfig(deadline_s=args.deadline_s, pose_deadline_s=args.pose_deadline_s,
+                         plan_timeout_s=args.plan_timeout_s, max_steps_per_waypoint=args.max_steps_per_waypoint)
+
+
+class _Holding(Exception):
+    """Inputs unusable right now (stale, two backends): hold and wait."""
+
+
+class ControllerApp:
+    def __init__(self, node: ServiceNode, cfg: ServiceConfig = ServiceConfig(), core: ControllerConfig | None = None):
+        self.node = node
+        self.cfg = cfg
+        self.core = replace(core or ControllerConfig(), max_steps=cfg.max_steps_per_waypoint)
+        h = node.hand
+        self.rollers: Latest[RollerState] = node.subscribe_latest(keys.state_rollers(h), RollerState)
+        self.pose: Latest[ObjectPose] = node.subscribe_latest(keys.state_object_pose(h), ObjectPose)
+        self.last_full_command: Latest[JointCommand] = Latest()
+        node.subscribe(keys.cmd_joints(h), JointCommand, self._on_command)
+        self.cmd_pub = node.publisher(keys.cmd_joints(h))
+        self.progress_pub = node.publisher(keys.event_manipulate(h))
+        self._backends: set[str] = set()
+        self._backend_lock = threading.Lock()
+        node.watch_liveliness(keys.alive_all(h), self._on_alive)
+        self.commands_sent = 0
+        self.holding_reason = ""
+        node.serve(keys.srv_manipulate(h), ManipulateRequest, self.manipulate)
+
+    # ------------------------------------------------------------------ inputs
+    def _on_command(self, msg: JointCommand, _key: str) -> None:
+        if len(msg.names) == hand.N_JOINTS:
+            self.last_full_command.put(msg)
+
+    def _on_alive(self, token: str, alive: bool) -> None:
+        name = keys.service_of_alive_key(token)
+        if name not in HAND_BACKENDS:
+            return
+        with self._backend_lock:
+            if alive:
+                self._backends.add(name)
+            else:
+                self._backends.discard(name)
+
+    def backends(self) -> set[str]:
+        with self._backend_lock:
+            return set(self._backends)
+
+    def _hold(self, reason: str) -> None:
+        if reason != self.holding_reason:
+            self.node.log_event("warning", f"holding: {reason}")
+            self.holding_reason = reason
+
+    def _resume(self) -> None:
+        if self.holding_reason:
+            self.node.log_event("info", f"resuming after: {self.holding_reason}")
+            self.holding_reason = ""
+
+    def _inputs(self) -> tuple[RollerState, ObjectPose]:
+        if len(self.backends()) > 1:
+            raise _Holding(f"two hand backends alive ({', '.join(sorted(self.backends()))})")
+        state = self.rollers.fresh(self.cfg.deadline_s)
+        if state is None:
+            raise _Holding(f"hand state older than {self.cfg.deadline_s} s")
+        pose = self.pose.fresh(self.cfg.pose_deadline_s)
+        if pose is None:
+            raise _Holding(f"object pose older than {self.cfg.pose_deadline_s} s")
+        return state, pose
+
+    # ------------------------------------------------------------------ service
+    def manipulate(self, req: ManipulateRequest) -> ManipulateReply:
+        if not hand.in_workspace(req.goal.position):
+            raise MessageError(f"goal position {list(req.goal.pos_m)} outside the workspace "
+                               f"±{hand.WORKSPACE_HALF_EXTENT_M} m", "out_of_workspace")
+        deadline = time.monotonic() + req.timeout_s
+        try:
+            _, pose0 = self._wait_inputs(min(deadline, time.monotonic() + 2.0))
+        except _Holding as e:
+            raise MessageError(f"cannot start: {e}", "unavailable") from None
+        start = pose0.pose
+        if req.use_planner:
+            plan = self._ask_plan(req.object, start, req.goal)
+            if plan is None or not plan.found:
+                e_p, e_q = pose_errors(req.goal, start)
+                why = "planner unavailable" if plan is None else "no plan found"
+                return ManipulateReply(False, why, start, e_p, e_q, 0, tuple(plan.waypoints) if plan else ())
+            waypoints = tuple(plan.waypoints[1:-1]) + (req.goal,)
+            reported = tuple(plan.waypoints[:-1]) + (req.goal,)
+        else:
+            waypoints = (req.goal,)
+            reported = (start, req.goal)
+        return self._drive(waypoints, reported, deadline)
+
+    def _ask_plan(self, obj: str, start: Pose, goal: Pose) -> PlanReply | None:
+        assert self.node.session is not None
+        req = PlanRequest(start=start, goal=goal, object=obj)
+        try:
+            replies = list(self.node.session.get(keys.srv_plan(self.node.hand), payload=codec.encode(req),
+                                                 encoding=codec.MSGPACK_ENCODING, timeout=self.cfg.plan_timeout_s))
+        except zenoh.ZError as e:
+            log.warning("srv/plan failed: %s", e)
+            return None
+        for r in replies:
+            if r.ok is not None:
+                try:
+                    return codec.decode(PlanReply, r.ok.payload.to_bytes())
+                except MessageError as e:
+                    log.warning("bad PlanReply: %s", e)
+            else:
+                try:
+                    err = codec.decode(ErrorReply, r.err.payload.to_bytes())
+                    log.warning("srv/plan refused: %s: %s", err.error, err.detail)
+                except MessageError:
+                    log.warning("srv/plan error: %r", r.err.payload.to_bytes()[:200])
+        return None
+
+    def _wait_inputs(self, until: float) -> tuple[RollerState, ObjectPose]:
+        while True:
+            try:
+                got = self._inputs()
+                self._resume()
+                return got
+            except _Holding as e:
+                self._hold(str(e))
+                if time.monotonic() >= until or self.node.stopping:
+                    raise
+                self.rollers.wait_newer(self.rollers.count, 0.05)
+
+    def _drive(self, waypoints: tuple[Pose, ...], reported: tuple[Pose, ...], deadline: float) -> ManipulateReply:
+        total_steps = 0
+        final = None
+        termination = Termination.RUNNING
+        self._progress("start", 0, len(waypoints), waypoints[-1], None, 0)
+        for i, wp in enumerate(waypoints):
+            termination, steps, final = self._drive_to(wp, deadline)
+            total_steps += steps
+            self._progress("waypoint" if termination.success else "done", i + 1, len(waypoints), wp, final, total_steps,
+                           termination.value)
+            if not termination.success:
+                break
+        goal = waypoints[-1]
+        pose = final if final is not None else (self.pose.get()[0].pose if self.pose.get() else goal)
+        e_p, e_q = pose_errors(goal, pose)
+        success = termination.success
+        if success:
+            self._progress("done", len(waypoints), len(waypoints), goal, pose, total_steps, "reached")
+        return ManipulateReply(success, termination.value, pose, e_p, e_q, total_steps, reported)
+
+    def _drive_to(self, goal: Pose, deadline: float) -> tuple[Termination, int, Pose | None]:
+        """Run the core toward one waypoint; returns (termination, steps, last pose)."""
+        cmd = self.last_full_command.get()
+        state = init_state(np.asarray(cmd[0].position) if cmd else None)
+        count = self.rollers.count
+        pose: Pose | None = None
+        while not self.node.stopping:
+            if time.monotonic() > deadline:
+                return Termination.TIMEOUT, state.steps, pose
+            if not self.rollers.wait_newer(count, self.cfg.deadline_s):
+                self._hold(f"no hand state for {self.cfg.deadline_s} s")
+                continue
+            count = self.rollers.count
+            try:
+                rollers, obj = self._inputs()
+            except _Holding as e:
+                self._hold(str(e))
+                continue
+            self._resume()
+            pose = obj.pose
+            targets, state, info = step(self.core, rollers.as_array(), pose, goal, state)
+            if info.termination.done:
+                return info.termination, state.steps, pose
+            if not info.hold:
+                self.cmd_pub.put(JointCommand.full(time.time(), targets))
+                self.commands_sent += 1
+        return Termination.TIMEOUT, state.steps, pose
+
+    def _progress(self, phase: str, index: int, count: int, goal: Pose, pose: Pose | None, steps: int, detail: str = "") -> None:
+        e_p, e_q = pose_errors(goal, pose) if pose is not None else (0.0, 0.0)
+        self.progress_pub.put(ProgressEvent(time.time(), phase, index, count, e_p, e_q, steps, detail))
