@@ -39,6 +39,7 @@ def _finite_output(targets, state, info):
     assert math.isfinite(info.pos_error_m) and math.isfinite(info.orientation_error) and math.isfinite(info.scale)
 
 
+@pytest.mark.filterwarnings("error")
 def test_seeded_sweep_of_random_and_degenerate_inputs():
     rng = np.random.default_rng(50)
     bad = [np.nan, np.inf, -np.inf]
@@ -78,6 +79,7 @@ def test_zero_quaternion_is_refused_by_the_pose_constructor():
         Pose.of([0, 0, 0], [0, 0, 0, 0])
 
 
+@pytest.mark.filterwarnings("error")
 def test_non_finite_inputs_hold_the_previous_command():
     q = nominal_joints()
     pose = Pose.of([0, 0, 0], [1, 0, 0, 0])
@@ -90,6 +92,12 @@ def test_non_finite_inputs_hold_the_previous_command():
         assert info.hold and info.reason == "non-finite input"
         np.testing.assert_array_equal(targets, previous)
         assert new_state.steps == state.steps + 1  # time still passes
+    # absurd but finite readings: huge joints are taken at their limits, a far pose holds
+    targets, _, info = step(CFG, np.full(12, 1e308), pose, goal, state)
+    assert np.all(np.isfinite(targets)) and not info.hold
+    targets, _, info = step(CFG, q, Pose((0, 0, 1e308), (1, 0, 0, 0)), goal, state)
+    assert info.hold
+    np.testing.assert_array_equal(targets, previous)
     # with no previous command and NaN joints: finite, inside the limits
     targets, _, info = step(CFG, np.full(12, np.nan), pose, goal, init_state())
     assert info.hold and np.all(np.isfinite(targets))

@@ -76,6 +76,10 @@ class ControllerConfig:
     """Gram determinant (1 - cos^2) of (u_b, u_r) below which u_r is replaced by the tangent
     direction perpendicular to u_b (their near-parallel projection would blow up)."""
 
+    max_pose_distance_m: float = 0.5
+    """An object or goal pose farther than this from the grasp-frame origin (along any axis) is
+    garbage: hold."""
+
     # ------------------------------------------------------------ object-centre estimate
     sphere_max_condition: float = 1e4
     """Condition number of the (centred, scaled) 4x4 sphere system above which the four roller

@@ -12,8 +12,8 @@ angle) survives from step to step; increments never push a target more than ``ma
 from the measurement (anti wind-up), and a target already beyond is held, not dragged back.
 
 Hold. A hold command (the previous targets, else the measured joints) is returned, with
-``info.hold`` set, when an input is non-finite, a quaternion has zero norm, or the episode
-has terminated. No NaN ever leaves this module.
+``info.hold`` set, when an input is non-finite, a quaternion has zero norm, a pose lies
+farther than ``max_pose_distance_m`` from the grasp frame, or the episode has terminated. No NaN ever leaves this module.
 """
 
 from __future__ import annotations
@@ -97,14 +97,17 @@ class StepInfo:
     """Common factor (<= 1) applied to all base and roller increments by the per-step limits."""
 
 
-def _valid_pose(pose: Pose) -> Pose | None:
+def _valid_pose(pose: Pose, max_distance_m: float) -> Pose | None:
+    """The pose with a normalised quaternion, or None when it is non-finite, has a zero
+    quaternion, or lies absurdly far from the grasp frame."""
     p = np.asarray(pose.pos_m, dtype=float)
     q = np.asarray(pose.quat_wxyz, dtype=float)
     if p.shape != (3,) or q.shape != (4,) or not (np.all(np.isfinite(p)) and np.all(np.isfinite(q))):
         return None
-    if np.linalg.norm(q) < EPS:
+    q_scale = float(np.max(np.abs(q)))
+    if np.any(np.abs(p) > max_distance_m) or q_scale < EPS:
         return None
-    return Pose.of(p, q)
+    return Pose.of(p, q / q_scale)  # pre-scaled: no overflow in the norm
 
 
 def _hold_targets(joints: np.ndarray, state: ControllerState) -> np.ndarray:
@@ -134,7 +137,8 @@ def step(
     q = np.asarray(joints, dtype=float)
     if q.shape != (hand.N_JOINTS,):
         raise ValueError(f"joints must have shape ({hand.N_JOINTS},), got {q.shape}")
-    pose, goal_v = _valid_pose(object_pose), _valid_pose(goal)
+    pose = _valid_pose(object_pose, config.max_pose_distance_m)
+    goal_v = _valid_pose(goal, config.max_pose_distance_m)
     if not np.all(np.isfinite(q)) or pose is None or goal_v is None:
         return _hold(q, state, state.tracker.tick(config), "non-finite input")
 
@@ -144,7 +148,9 @@ def step(
         return _hold(q, state, tracker, tracker.status.value, e_p, e_q)
 
     r = hand.ROLLER_RADIUS_M
-    kin = forward_kinematics(q)
+    # a reading beyond a joint's range (sensor noise, or garbage) is taken at the limit for the
+    # geometry; rollers are unbounded
+    kin = forward_kinematics(np.clip(q, hand.JOINT_LOWER, hand.JOINT_UPPER))
     rot = quat_to_matrix(pose.quat)
     tracked_centre = pose.position if state.sphere_offset_obj_m is None else pose.position + rot @ state.sphere_offset_obj_m
     fit = fit_sphere(kin.roller_centre, prior=tracked_centre, max_condition=config.sphere_max_condition,
