@@ -97,9 +97,9 @@ def test_service_processes_tokens_appear_and_vanish_within_2s_of_sigterm():
         with client(ep) as s:
             live = Liveliness(s, "rg/**/alive/*")
             try:
-                procs = [spawn(python_module("rg_tracker", "--connect", ep)), spawn(python_module("rg_recorder", "--connect", ep, "--out", "/dev/null"))] if _has("rg_recorder") else \
-                        [spawn(python_module("rg_tracker", "--connect", ep)), spawn(python_module("rg_tracker", "--connect", ep, "--hand", "other"))]
-                want = {keys.alive("tracker")} | ({keys.alive("recorder")} if _has("rg_recorder") else {keys.alive("tracker", "other")})
+                procs = [spawn(python_module("rg_tracker", "--connect", ep)),
+                         spawn(python_module("rg_recorder", "--connect", ep, "--out", "/dev/null"))]
+                want = {keys.alive("tracker"), keys.alive("recorder")}
                 assert wait_for(lambda: want <= set(live.present), 20.0), (live.present, [p.poll() for p in procs])
                 t0 = time.monotonic()
                 for p in procs:
@@ -144,8 +144,3 @@ def _can_connect(ep: str) -> bool:
     except zenoh.ZError:
         return False
 
-
-def _has(module: str) -> bool:
-    import importlib.util
-
-    return importlib.util.find_spec(module) is not None and importlib.util.find_spec(module + ".__main__") is not None

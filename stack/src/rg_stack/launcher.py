@@ -2,8 +2,8 @@
 
 Policy: nothing is restarted. When any process exits on its own, the launcher says which one
 and with what code, stops all the others and exits non-zero (like honcho). SIGINT/SIGTERM
-stop every process: services first, then the recorder, the router last (SIGTERM, then
-SIGKILL after a grace period).
+stop every process: the services together first, then the recorder, the router last (each
+group: SIGTERM, then SIGKILL after a grace period).
 """
 
 from __future__ import annotations
@@ -198,11 +198,10 @@ class Stack:
         if self._session is not None:
             self._session.close()
             self._session = None
-        # services (together) first, the router last
+        # services (together) first, then the recorder (it records their goodbyes), the router last
         names = list(self.procs)
-        services = [(n, self.procs[n]) for n in names if n != ROUTER]
-        stop_processes(services, self.echo)
-        stop_processes([(n, self.procs[n]) for n in names if n == ROUTER], self.echo)
+        for group in ([n for n in names if n not in (ROUTER, RECORDER)], [RECORDER], [ROUTER]):
+            stop_processes([(n, self.procs[n]) for n in group if n in self.procs], self.echo)
         self.procs.clear()
 
 
