@@ -84,7 +84,7 @@ def _spin(points, centre, axis, angle):
 def test_roller_increment_moves_the_contact_along_v_r():
     rng = np.random.default_rng(32)
     for _ in range(200):
-        q, kin, _, p_c, v_r = _grasp(rng, speed_m=1e-6)
+        _, kin, _, p_c, v_r = _grasp(rng, speed_m=1e-6)
         goal, _ = aim_pivot(kin, v_r, CFG)
         axis = roller_axes(kin.base, goal)
         d_psi, r_eff = roller_increment(axis, p_c, kin.roller_centre, v_r, CFG.min_roller_radius_m)
@@ -102,7 +102,7 @@ def test_roller_increment_moves_the_contact_along_v_r():
 def test_misaligned_roller_still_moves_the_contact_forward():
     rng = np.random.default_rng(33)
     for _ in range(200):
-        q, kin, _, p_c, v_r = _grasp(rng)
+        _, kin, _, p_c, v_r = _grasp(rng)
         d_psi, _ = roller_increment(kin.roller_axis, p_c, kin.roller_centre, v_r, CFG.min_roller_radius_m)
         moved = _spin(p_c, kin.roller_centre, kin.roller_axis, d_psi) - p_c
         assert np.all(np.einsum("ij,ij->i", moved, v_r) >= -1e-15)

@@ -107,7 +107,7 @@ def test_non_finite_inputs_still_time_out():
     from dataclasses import replace
 
     cfg = replace(CFG, max_steps=3)
-    q, goal = nominal_joints(), Pose.of([0.01, 0, 0], [1, 0, 0, 0])
+    goal = Pose.of([0.01, 0, 0], [1, 0, 0, 0])
     state = init_state()
     for _ in range(4):
         _, state, info = step(cfg, np.full(12, np.nan), Pose.identity(), goal, state)

@@ -69,7 +69,7 @@ def test_coplanar_points_with_prior_take_the_sphere_nearest_the_prior():
 def test_near_coplanar_points_use_the_fallback_and_stay_close():
     rng = np.random.default_rng(13)
     for _ in range(50):
-        centre, normal, rho, pts = _circle(rng)
+        centre, _, _, pts = _circle(rng)
         pts = pts + 1e-9 * rng.normal(size=pts.shape)
         fit = fit_sphere(pts, max_condition=1e4)
         assert fit.status is SphereFitStatus.COPLANAR

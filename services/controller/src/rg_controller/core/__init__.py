@@ -3,6 +3,25 @@
 Entry point: :func:`step`. Building blocks (vectorised over the four fingers, finger order of
 ``rg_common.hand.FINGERS``): :func:`forward_kinematics`, :func:`fit_sphere`, the
 :mod:`.aim_roll` functions, and the :class:`Termination` helpers.
+
+Choices where the authors' description is ambiguous (see also each module's docstring):
+
+* u_b is the velocity direction of the roller's material contact point under base motion
+  (revolute: z1 x (p_c - p_b), palm: +z), not z2 itself (eq. 3); the two differ by the
+  roller radius over the finger length (~17 %) and the former makes the base increment exact.
+* The rotation axis is that of q_goal * q_cur^-1 (grasp frame); the facts sheet's
+  log(R_cur^-1 R_goal) is the body-frame axis.
+* The roller increment is the least-squares w.v_r / |w|^2 (w = a x (p_c - p_r)), computed
+  about the axis at the *commanded* pivot: |v_r| / r_eff when aimed, shrinking with the
+  misalignment while the pivot still turns; regularised for r_eff -> 0.
+* The pivot equivalent (a or -a) nearest the measured pivot may lie just beyond +-pi; it is
+  clipped to the joint limit there (small misalignment) rather than swung round by ~2 pi.
+* The per-step limits scale all fingers' base and roller increments by one common factor,
+  so that the contact motions stay those of one rigid object motion.
+* Contact loss: caller flags, or a roller centre farther than r + margin from a sphere centred
+  on the tracked pose (its offset and radius taken at the first exact fit). With four rollers
+  the fitted sphere always passes through all of them, so the fit alone cannot single out a
+  finger. Shape-sensitive for elongated objects: pass flags there, or raise the margin.
 """
 
 from .aim_roll import (

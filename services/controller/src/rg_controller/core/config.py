@@ -127,7 +127,10 @@ class ControllerConfig:
     def rescaled(self, control_period_s: float) -> "ControllerConfig":
         """The same behaviour per second at another control period (gains, limits, windows)."""
         k = control_period_s / self.control_period_s
-        steps = lambda n: max(1, round(n / k))  # noqa: E731
+
+        def steps(n: int) -> int:
+            return max(1, round(n / k))
+
         return replace(
             self,
             control_period_s=control_period_s,
