@@ -1,6 +1,7 @@
 """``rg``: the umbrella command of the Roller Grasper stack.
 
 Subcommands:
+  demo    the main job: one manipulation in the simulated stack, summary, recording
   up      start the local stack (router, recorder, services) until Ctrl-C / SIGTERM
   keys    print the key-expressions of a hand
   manipulate / plan / reset   clients of srv/manipulate, srv/plan, srv/sim/reset
@@ -17,7 +18,7 @@ from rg_common import keys
 from rg_common.runtime import configure_logging, install_stop_signals
 from rg_common.zconfig import DEFAULT_ROUTER_ENDPOINT
 
-from . import clients
+from . import clients, demo
 from .launcher import BACKEND_SERVICES, SERVICE_MODULES, ProcessExited, Stack, plan_stack
 
 log = logging.getLogger("rg")
@@ -84,6 +85,7 @@ def build_parser() -> argparse.ArgumentParser:
     k = sub.add_parser("keys", help="print the key-expressions of a hand")
     k.add_argument("--hand", default=keys.DEFAULT_HAND)
     k.set_defaults(func=cmd_keys)
+    demo.register(sub)
     clients.register(sub)
     return p
 

@@ -1,0 +1,114 @@
+"""``rg demo``: the main job, end to end, on one machine with no hardware.
+
+Starts the simulated stack (its own router, sim, controller, planner when asked, recorder),
+grasps an object at a start pose (``srv/sim/reset``), moves it to a goal pose through
+``srv/manipulate``, prints a summary, saves the Rerun recording and stops every process.
+"""
+
+from __future__ import annotations
+
+import argparse
+import math
+import sys
+import threading
+import time
+
+import zenoh
+
+from rg_common import keys
+from rg_common.geometry import Pose
+from rg_common.messages import ManipulateReply, ManipulateRequest, ResetReply, ResetRequest
+from rg_common.objects import OBJECT_NAMES
+from rg_common.runtime import configure_logging, install_stop_signals
+from rg_common.zconfig import make_config
+
+from .clients import ServiceError, add_pose_args, call, describe_pose, pose_from_args
+from .launcher import ProcessExited, Stack, plan_stack
+
+DEFAULT_ENDPOINT = "tcp/127.0.0.1:7447"
+
+
+def register(sub) -> None:
+    d = sub.add_parser("demo", help="the main job: one manipulation in the simulated stack, summary, recording",
+                       description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
+    d.add_argument("--object", default="cube", choices=OBJECT_NAMES, help="object to grasp (default: %(default)s)")
+    add_pose_args(d, "start")
+    add_pose_args(d, "goal")
+    d.add_argument("--seed", type=int, default=0, help="sim reset seed (default: %(default)s)")
+    d.add_argument("--planner", action=argparse.BooleanOptionalAction, default=False,
+                   help="plan waypoints with the RRT planner (default: off, drive straight: the paper's condition 3)")
+    d.add_argument("--planner-args", default="", metavar="ARGS", help="extra arguments for rg-planner, e.g. '--scorer synthetic'")
+    d.add_argument("--record", default="demo.rrd", metavar="FILE.rrd", help="Rerun recording to write (default: %(default)s; '' for none)")
+    d.add_argument("--rate-factor", type=float, default=1.0, help="sim speed relative to real time (default: %(default)s)")
+    d.add_argument("--timeout-s", type=float, default=120.0, help="manipulation timeout (default: %(default)s s)")
+    d.add_argument("--listen", default=DEFAULT_ENDPOINT, metavar="ENDPOINT", help="the demo's router endpoint (default: %(default)s)")
+    d.add_argument("--hand", default=keys.DEFAULT_HAND)
+    d.add_argument("--log-level", default="WARNING", help="log level of the services (default: %(default)s)")
+    d.set_defaults(func=cmd_demo)
+
+
+def _default_goal(args: argparse.Namespace) -> None:
+    """Without goal flags: 30 degrees about z and 5 mm along x, a move the controller alone makes."""
+    if args.goal_pos_m is None and args.goal_rotvec_deg is None and args.goal_quat is None:
+        args.goal_pos_m = [0.005, 0.0, 0.0]
+        args.goal_rotvec_deg = [0.0, 0.0, 30.0]
+
+
+def cmd_demo(args: argparse.Namespace) -> int:
+    configure_logging("rg-demo", args.log_level)
+    _default_goal(args)
+    start, goal = pose_from_args(args, "start"), pose_from_args(args, "goal")
+    services = ["sim", "controller"] + (["planner"] if args.planner else [])
+    record = args.record or None
+    if record:
+        services.append("recorder")
+    extra = {
+        "sim": ["--rate-factor", str(args.rate_factor), "--log-level", args.log_level],
+        "controller": ["--log-level", args.log_level],
+        "planner": args.planner_args.split() + ["--log-level", args.log_level],
+        "recorder": ["--log-level", args.log_level],
+    }
+    plan = plan_stack(hand=args.hand, only=services, record=record, endpoint=args.listen, extra_args=extra)
+    stop = threading.Event()
+    install_stop_signals(stop)
+    quiet = lambda s: None  # noqa: E731 - the summary is what the user wants to read
+    t0 = time.monotonic()
+    print(f"demo: starting {', '.join(plan.names)} on {args.listen} ...", flush=True)
+    stack = Stack(plan, echo=quiet)
+    stack.stop_event = stop
+    try:
+        with stack:
+            if not stack.wait_alive(60.0):
+                print("demo: the stack did not come up", file=sys.stderr)
+                return 1
+            with zenoh.open(make_config(connect=[args.listen])) as session:
+                reset = call(session, keys.srv_sim_reset(args.hand), ResetRequest(args.object, start, args.seed), ResetReply, 60.0)
+                if not reset.ok:
+                    print(f"demo: grasp failed, object at {describe_pose(reset.pose)}", file=sys.stderr)
+                    return 1
+                print(f"demo: grasped {args.object} at {describe_pose(reset.pose)}", flush=True)
+                print(f"demo: goal {describe_pose(goal)} ({'with' if args.planner else 'without'} the planner)", flush=True)
+                t1 = time.monotonic()
+                req = ManipulateRequest(args.object, goal, use_planner=args.planner, timeout_s=args.timeout_s)
+                reply = call(session, keys.srv_manipulate(args.hand), req, ManipulateReply, args.timeout_s + 15.0)
+                elapsed = time.monotonic() - t1
+    except ServiceError as e:
+        print(f"demo: {e}", file=sys.stderr)
+        return 1
+    except (ProcessExited, RuntimeError, zenoh.ZError) as e:
+        print(f"demo: {e}", file=sys.stderr)
+        return 1
+    _summary(reply, elapsed, time.monotonic() - t0, record)
+    return 0 if reply.success else 1
+
+
+def _summary(r: ManipulateReply, manip_s: float, total_s: float, record: str | None) -> None:
+    deg = math.degrees(4 * math.asin(min(1.0, r.orientation_error / math.sqrt(2))))
+    print(f"demo: {'SUCCESS' if r.success else 'FAILED'} ({r.reason})")
+    for i, w in enumerate(r.waypoints):
+        print(f"  waypoint {i}: {describe_pose(w)}")
+    print(f"  final:    {describe_pose(r.final)}")
+    print(f"  errors:   position {1000 * r.pos_error_m:.2f} mm, orientation {r.orientation_error:.4f} (eq. 5, {deg:.1f} deg)")
+    print(f"  steps:    {r.steps} control steps; manipulation {manip_s:.1f} s, whole demo {total_s:.1f} s")
+    if record:
+        print(f"  recording: {record}  (open with: uv run rerun {record})")
