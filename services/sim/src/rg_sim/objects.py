@@ -177,8 +177,11 @@ class ObjectModel:
 
 
 def _fmt(x: float) -> str:
-    s = f"{float(x):.6f}".rstrip("0").rstrip(".")
-    return "0" if s in ("-0", "") else s
+    """Compact, exact-enough decimal for MJCF (9 significant digits; no '-0')."""
+    v = float(x)
+    if abs(v) < 1e-12:
+        return "0"
+    return f"{v:.9g}"
 
 
 def _box(lo, hi, round_m: float = 0.0) -> Part:
