@@ -1,0 +1,163 @@
+"""Wiring of the sim service: Zenoh keys around a :class:`rg_sim.sim.HandSim`.
+
+Reads ``cmd/joints`` (JointCommand) and answers ``srv/sim/reset`` (ResetRequest ->
+ResetReply); publishes ``state/rollers`` (RollerState), the true object pose on
+``state/sim/object_pose_truth`` and, without a tracker, on ``state/object_pose``.
+
+Time: one sim thread steps physics in chunks of ``1 / state_rate_hz`` simulated seconds and
+publishes after each chunk; it paces itself so that simulated time runs ``rate_factor`` times
+as fast as the wall clock (``rate_factor = 0``: as fast as possible). ``stamp_s`` is the wall
+clock's epoch at start plus the service clock, which advances with every physics chunk and,
+during a reset (which places the object and settles it faster than real time), by the wall
+time the reset took (times ``rate_factor``), so stamps track the wall clock in real-time mode.
+"""
+
+from __future__ import annotations
+
+import collections
+import logging
+import math
+import threading
+import time
+from collections.abc import Callable
+from dataclasses import dataclass
+
+import numpy as np
+
+from rg_common import hand, keys
+from rg_common.errors import MessageError
+from rg_common.geometry import Pose
+from rg_common.messages import JointCommand, ObjectPose, ResetReply, ResetRequest, RollerState
+from rg_common.runtime import ServiceNode
+
+from .mjcf import DEFAULT_TIMESTEP_S
+from .sim import GraspConfig, HandSim
+
+log = logging.getLogger("rg.sim")
+
+SERVICE = "sim"
+TRUTH_SOURCE = "sim_truth"
+POSE_SOURCE = "sim"
+RESET_POSE_MARGIN_M = 0.03
+"""A reset pose further than this outside the workspace box is rejected as out of range."""
+MAX_LAG_S = 0.25
+"""When the sim falls this far behind the wall clock it stops trying to catch up."""
+COMMAND_QUEUE_MAX = 1024
+
+
+@dataclass(frozen=True)
+class SimServiceConfig:
+    object_name: str = "cube"
+    rate_factor: float = 1.0
+    """Simulated seconds per wall second; 0 runs as fast as possible."""
+    state_rate_hz: float = 200.0
+    publish_object_pose: bool = True
+    timestep_s: float = DEFAULT_TIMESTEP_S
+    seed: int = 0
+
+    def __post_init__(self):
+        if not (self.rate_factor >= 0 and math.isfinite(self.rate_factor)):
+            raise ValueError("rate_factor must be finite and >= 0 (0: as fast as possible)")
+        if not self.state_rate_hz > 0:
+            raise ValueError("state_rate_hz must be positive")
+
+
+class SimService:
+    """The sim's shell: owns the HandSim, its lock and the service clock."""
+
+    def __init__(self, cfg: SimServiceConfig, wall_clock: Callable[[], float] = time.time,
+                 monotonic: Callable[[], float] = time.monotonic):
+        self.cfg = cfg
+        self._wall = wall_clock
+        self._mono = monotonic
+        self.sim = HandSim(cfg.object_name, timestep_s=cfg.timestep_s)
+        self.lock = threading.Lock()
+        self.epoch_s = wall_clock()
+        self.clock_s = 0.0
+        self._commands: collections.deque[JointCommand] = collections.deque(maxlen=COMMAND_QUEUE_MAX)
+        self.chunk_steps = max(1, int(round(1.0 / (cfg.state_rate_hz * cfg.timestep_s))))
+        self.commands_applied = 0
+        self.last_reset = self.sim.reset(cfg.object_name, Pose.identity(), cfg.seed)
+        if not self.last_reset.ok:
+            log.warning("initial grasp of %s failed: %s", cfg.object_name, self.last_reset.reason)
+
+    # ------------------------------------------------------------ inputs
+    def on_command(self, msg: JointCommand, _key: str = "") -> None:
+        """Zenoh callback: queue only (applied by the sim thread before its next chunk)."""
+        self._commands.append(msg)
+
+    def _apply_commands(self) -> None:
+        if not self._commands:
+            return
+        q = self.sim.targets()
+        while self._commands:
+            cmd = self._commands.popleft()
+            for name, p in zip(cmd.names, cmd.position):
+                q[hand.JOINT_INDEX[name]] = p
+            self.commands_applied += 1
+        self.sim.set_targets(q)
+
+    def on_reset(self, req: ResetRequest) -> ResetReply:
+        """Query worker: place, grasp, settle; answers with the settled pose."""
+        if not hand.in_workspace(req.pose.position, RESET_POSE_MARGIN_M):
+            raise MessageError(
+                f"ResetRequest.pose.pos_m {list(req.pose.pos_m)} lies more than {RESET_POSE_MARGIN_M} m outside the workspace "
+                f"box +-{list(hand.WORKSPACE_HALF_EXTENT_M)} m", "out_of_range")
+        t0 = self._mono()
+        with self.lock:
+            res = self.sim.reset(req.object, req.pose, req.seed, GraspConfig())
+            self._commands.clear()
+            self.last_reset = res
+            elapsed = self._mono() - t0
+            self.clock_s += elapsed * self.cfg.rate_factor if self.cfg.rate_factor > 0 else res_duration(GraspConfig())
+        log.info("reset %s at %s: ok=%s %s", req.object, list(np.round(req.pose.pos_m, 4)), res.ok, res.reason)
+        return ResetReply(ok=res.ok, pose=res.pose)
+
+    # ------------------------------------------------------------ outputs
+    def snapshot(self) -> tuple[RollerState, ObjectPose]:
+        stamp = self.epoch_s + self.clock_s
+        s = self.sim
+        state = RollerState(stamp_s=stamp, position=tuple(s.joint_positions().tolist()),
+                            velocity=tuple(s.joint_velocities().tolist()), effort=tuple(s.joint_efforts().tolist()))
+        pose = ObjectPose(stamp_s=stamp, pose=s.object_pose(), source=TRUTH_SOURCE)
+        return state, pose
+
+    def advance(self) -> tuple[RollerState, ObjectPose]:
+        """Apply queued commands, step one chunk, return what to publish."""
+        with self.lock:
+            self._apply_commands()
+            self.sim.step(self.chunk_steps)
+            self.clock_s += self.chunk_steps * self.sim.timestep_s
+            return self.snapshot()
+
+
+def res_duration(cfg: GraspConfig) -> float:
+    return cfg.pin_time_s + cfg.settle_time_s
+
+
+def run(node: ServiceNode, cfg: SimServiceConfig) -> None:
+    """Declare everything on ``node`` and run the sim loop until the node stops."""
+    svc = SimService(cfg)
+    hand_id = node.hand
+    pub_state = node.publisher(keys.state_rollers(hand_id), express=True)
+    pub_truth = node.publisher(keys.state_object_pose_truth(hand_id))
+    pub_pose = node.publisher(keys.state_object_pose(hand_id)) if cfg.publish_object_pose else None
+    node.subscribe(keys.cmd_joints(hand_id), JointCommand, svc.on_command)
+    node.serve(keys.srv_sim_reset(hand_id), ResetRequest, svc.on_reset)
+    log.info("sim: %s, timestep %.4g s, rate factor %s, state at %.0f Hz, object pose %s",
+             cfg.object_name, cfg.timestep_s, cfg.rate_factor or "unlimited", cfg.state_rate_hz,
+             "published" if pub_pose else "truth only")
+    anchor_mono, anchor_clock = time.monotonic(), svc.clock_s
+    while not node.stopping:
+        state, truth = svc.advance()
+        pub_state.put(state)
+        pub_truth.put(truth)
+        if pub_pose is not None:
+            pub_pose.put(ObjectPose(truth.stamp_s, truth.pose, POSE_SOURCE))
+        if cfg.rate_factor > 0:
+            due = anchor_mono + (svc.clock_s - anchor_clock) / cfg.rate_factor
+            wait = due - time.monotonic()
+            if wait > 0:
+                node.wait(wait)
+            elif wait < -MAX_LAG_S:
+                anchor_mono, anchor_clock = time.monotonic(), svc.clock_s
