@@ -3,7 +3,10 @@ start without a scorer, before touching Zenoh."""
 
 from __future__ import annotations
 
+import re
 import subprocess
+import sys
+from pathlib import Path
 
 from rg_common import keys
 
@@ -13,6 +16,18 @@ from tests.zenoh_helpers import client, python_module, router, spawn, stop
 
 HAND = "cli-test"
 START_TIMEOUT_S = 60.0
+README = Path(__file__).resolve().parents[2] / "services" / "planner" / "README.md"
+
+
+def readme_snippets() -> list[str]:
+    return re.findall(r"```python\n(.*?)```", README.read_text(), re.S)
+
+
+def run_snippet(code: str, ep: str) -> str:
+    code = code.replace("tcp/127.0.0.1:7447", ep).replace("rg/rg3/", f"rg/{HAND}/")
+    r = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, timeout=60)
+    assert r.returncode == 0, r.stderr
+    return r.stdout
 
 
 def test_synthetic_service_answers_and_stops_on_sigterm():
@@ -25,6 +40,14 @@ def test_synthetic_service_answers_and_stops_on_sigterm():
             assert a.ok
             assert_valid_path(a.data, IDENTITY, QUARTER_TURN_Z)
             assert a.data["restarts"] == 3
+            # the README's plain-zenoh clients (MessagePack, then JSON) work as printed
+            snippets = readme_snippets()
+            assert len(snippets) == 2
+            for code in snippets:
+                out = run_snippet(code, ep)
+                lines = out.splitlines()
+                assert lines[0].startswith("found: True"), out
+                assert lines[1] == "[0.0, 0.0, 0.0] [1.0, 0.0, 0.0, 0.0]" and len(lines) >= 3, out
         finally:
             rc = stop(proc, timeout_s=10.0)
             out = proc.stdout.read() if proc.stdout else ""
