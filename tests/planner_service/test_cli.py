@@ -20,12 +20,12 @@ README = Path(__file__).resolve().parents[2] / "services" / "planner" / "README.
 
 
 def readme_snippets() -> list[str]:
-    return re.findall(r"```python\n(.*?)```", README.read_text(), re.S)
+    return re.findall(r"```python\n(.*?)```", README.read_text(), re.DOTALL)
 
 
 def run_snippet(code: str, ep: str) -> str:
     code = code.replace("tcp/127.0.0.1:7447", ep).replace("rg/rg3/", f"rg/{HAND}/")
-    r = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, timeout=60)
+    r = subprocess.run([sys.executable, "-c", code], check=False, capture_output=True, text=True, timeout=60)
     assert r.returncode == 0, r.stderr
     return r.stdout
 
@@ -58,12 +58,12 @@ def test_synthetic_service_answers_and_stops_on_sigterm():
 def test_missing_model_fails_at_start_with_a_hint():
     # no router anywhere: the scorer is set up before any session is opened
     r = subprocess.run(python_module("rg_planner", "--model", "no-such-model", "--connect", "tcp/127.0.0.1:9"),
-                       capture_output=True, text=True, timeout=120)
+                       check=False, capture_output=True, text=True, timeout=120)
     assert r.returncode == 3, r.stderr
     assert "--scorer synthetic" in r.stderr
 
 
 def test_bad_flags_are_usage_errors():
     r = subprocess.run(python_module("rg_planner", "--scorer", "synthetic", "--workers", "0"),
-                       capture_output=True, text=True, timeout=60)
+                       check=False, capture_output=True, text=True, timeout=60)
     assert r.returncode == 2 and "workers" in r.stderr

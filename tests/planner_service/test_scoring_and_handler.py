@@ -242,7 +242,7 @@ def make_app(provider=None, **cfg) -> tuple[PlannerApp, StubNode]:
 
 
 def test_app_declares_its_keys_and_warns_about_synthetic():
-    app, node = make_app(workers=3)
+    _, node = make_app(workers=3)
     assert node.served[keys.srv_plan(HAND)][0] is PlanRequest and node.served[keys.srv_plan(HAND)][2] == 3
     assert keys.event_plan(HAND) in node.publishers
     assert any(level == "warning" and "SYNTHETIC" in text for level, text in node.logged)

@@ -193,7 +193,7 @@ class ScorerProvider:
     # -------------------------------------------------------------- construction
     @classmethod
     def synthetic(cls, max_rot_rad: float = SYNTHETIC_MAX_ROT_RAD, max_pos_m: float = SYNTHETIC_MAX_POS_M,
-                  n_points: int = DEFAULT_POINTS, cloud_for_object: CloudForObject | None = None) -> "ScorerProvider":
+                  n_points: int = DEFAULT_POINTS, cloud_for_object: CloudForObject | None = None) -> ScorerProvider:
         if not (math.isfinite(max_rot_rad) and max_rot_rad > 0 and math.isfinite(max_pos_m) and max_pos_m > 0):
             raise ValueError("synthetic scorer limits must be finite and > 0")
         scorer = ThresholdScorer(max_rot_rad=max_rot_rad, max_pos_m=max_pos_m)
@@ -202,17 +202,18 @@ class ScorerProvider:
 
     @classmethod
     def learned(cls, model: str = UNIFIED_MODEL, per_object: bool = False, registry: Any = None,
-                cloud_for_object: CloudForObject | None = None) -> "ScorerProvider":
+                cloud_for_object: CloudForObject | None = None) -> ScorerProvider:
         """Load the learned classifier(s); ``registry`` defaults to ``rg_planner.learn.registry``."""
         hint = "pass --scorer synthetic to run with the synthetic threshold scorer instead"
         if registry is None:
             try:
                 registry = importlib.import_module(REGISTRY_MODULE)
-            except ImportError as e:
-                raise ProviderError(f"the learned classifier is not available ({REGISTRY_MODULE}: {e}); {hint}") from None
+            except Exception as e:  # noqa: BLE001 - ImportError usually; a broken torch install raises others
+                raise ProviderError(f"the learned classifier is not available ({REGISTRY_MODULE}: {type(e).__name__}: {e}); "
+                                    f"{hint}") from None
         try:
             available = list(registry.available_models())
-        except Exception as e:
+        except Exception as e:  # noqa: BLE001 - any failure is a start-up error with a hint
             raise ProviderError(f"cannot list the trained models: {type(e).__name__}: {e}; {hint}") from None
         wanted = [model] if model in available else []
         if per_object:
@@ -225,7 +226,7 @@ class ScorerProvider:
         for name in wanted:
             try:
                 models[name] = registry.load_scorer(name)
-            except Exception as e:
+            except Exception as e:  # noqa: BLE001 - any load failure is a start-up error with a hint
                 raise ProviderError(f"cannot load model {name!r}: {type(e).__name__}: {e}; {hint}") from None
         default = model if model in models else None
         if per_object:
