@@ -93,11 +93,11 @@ class FingerSpec:
 
     @property
     def base_axis(self) -> np.ndarray:
-        """z1 = n x z for a revolute finger; +z (slide direction) for the palm."""
-        n = np.asarray(self.inward_normal, dtype=float)
+        """z1 = n x z = (n_y, -n_x, 0) for a revolute finger; +z (slide direction) for the palm."""
         if self.is_palm:
             return np.array([0.0, 0.0, 1.0])
-        return np.cross(n, [0.0, 0.0, 1.0])
+        n = self.inward_normal
+        return np.array([n[1], -n[0], 0.0])
 
 
 INF = math.inf
@@ -193,4 +193,9 @@ def roller_axis(finger: FingerSpec, base_position: float, pivot_rad: float) -> n
     else:
         ref = finger.base_axis
     # Rodrigues about z2 (ref is perpendicular to z2)
-    return ref * math.cos(pivot_rad) + np.cross(z2, ref) * math.sin(pivot_rad)
+    return ref * math.cos(pivot_rad) + cross3(z2, ref) * math.sin(pivot_rad)
+
+
+def cross3(a: np.ndarray, b: np.ndarray) -> np.ndarray:
+    """Cross product of two 3-vectors (np.cross costs ~20x more on single vectors)."""
+    return np.array([a[1] * b[2] - a[2] * b[1], a[2] * b[0] - a[0] * b[2], a[0] * b[1] - a[1] * b[0]])

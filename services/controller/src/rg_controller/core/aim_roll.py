@@ -26,7 +26,7 @@ from rg_common.geometry import Pose, orientation_error, quat_conj, quat_mul, qua
 
 from .config import ControllerConfig
 from .kinematics import FingerKinematics, base_motion
-from .vec import EPS, dot, regularised_ratio, safe_normalize
+from .vec import EPS, cross, dot, regularised_ratio, safe_normalize
 
 
 def contact_geometry(kin: FingerKinematics, centre: np.ndarray, roller_radius_m: float) -> tuple[np.ndarray, np.ndarray]:
@@ -57,7 +57,7 @@ def desired_object_motion(config: ControllerConfig, pose: Pose, goal: Pose) -> t
 
 def contact_velocities(dp: np.ndarray, dtheta: np.ndarray, centre: np.ndarray, contact_points: np.ndarray) -> np.ndarray:
     """(4, 3) desired displacement of each object contact point for one step."""
-    return dp[None, :] + np.cross(dtheta[None, :], contact_points - centre[None, :])
+    return dp[None, :] + cross(dtheta[None, :], contact_points - centre[None, :])
 
 
 def rolling_direction(u_b: np.ndarray, v_c: np.ndarray, n_c: np.ndarray, config: ControllerConfig) -> np.ndarray:
@@ -67,11 +67,11 @@ def rolling_direction(u_b: np.ndarray, v_c: np.ndarray, n_c: np.ndarray, config:
     Fallback (v_c parallel to u_b, or u_r nearly parallel to u_b so that the projection would
     blow up): the tangent direction perpendicular to u_b, normalize(n_c x u_b), or any tangent.
     """
-    tangent_fallback, _ = safe_normalize(np.cross(n_c, u_b))
-    any_tangent, _ = safe_normalize(np.cross(n_c, _least_aligned_axis(n_c)))
+    tangent_fallback, _ = safe_normalize(cross(n_c, u_b))
+    any_tangent, _ = safe_normalize(cross(n_c, _least_aligned_axis(n_c)))
     tangent_fallback = np.where(np.linalg.norm(tangent_fallback, axis=-1, keepdims=True) > 0.5, tangent_fallback, any_tangent)
     v_hat, v_norm = safe_normalize(v_c)
-    u_r, _ = safe_normalize(np.cross(np.cross(u_b, v_hat), n_c), eps=1e-9)
+    u_r, _ = safe_normalize(cross(cross(u_b, v_hat), n_c), eps=1e-9)
     c = dot(u_r, u_b)
     bad = (np.linalg.norm(u_r, axis=-1) < 0.5) | (1.0 - c * c < config.projection_min_det) | (v_norm < config.min_velocity_m)
     return np.where(bad[:, None], tangent_fallback, u_r)
@@ -107,7 +107,7 @@ def aim_pivot(kin: FingerKinematics, v_r: np.ndarray, config: ControllerConfig) 
     """(pivot goal, aimed mask). The goal is the signed angle about z2, from the zero-pivot
     roller axis, of a = normalize(z2 x v_r), taken as the equivalent nearest the current pivot
     angle. Where v_r vanishes or is parallel to z2 there is nothing to aim at: hold."""
-    a, n = safe_normalize(np.cross(kin.pivot_axis, v_r))
+    a, n = safe_normalize(cross(kin.pivot_axis, v_r))
     aimed = n > config.min_velocity_m
     raw = np.arctan2(dot(a, kin.pivot_quarter_axis), dot(a, kin.pivot_zero_axis))
     goal = nearest_equivalent_angle(raw, kin.pivot)
@@ -126,7 +126,7 @@ def roller_increment(
     w.v_r / |w|^2 (= |v_r| / r_eff, with sign, when a is aimed at v_r), regularised for
     |w| -> 0. r_eff = w . v_r_hat is the signed distance between the roller axis line and the
     contact velocity line."""
-    w = np.cross(roller_axis, contact_points - roller_centre)
+    w = cross(roller_axis, contact_points - roller_centre)
     v_hat, _ = safe_normalize(v_r)
     return regularised_ratio(dot(w, v_r), dot(w, w), min_radius_m), dot(w, v_hat)
 

@@ -14,6 +14,8 @@ import numpy as np
 
 from rg_common import hand
 
+from .vec import cross
+
 N_FINGERS = len(hand.FINGERS)
 IS_PALM = np.array([f.is_palm for f in hand.FINGERS])
 BASE_IDX = np.array([hand.JOINT_INDEX[f"{f.name}_{hand.JointKind.BASE.value}"] for f in hand.FINGERS])
@@ -83,5 +85,5 @@ def base_motion(kin: FingerKinematics, points: np.ndarray) -> np.ndarray:
     Revolute: z1 x (p - p_b) (its norm is the point's distance from the base axis); palm: +z
     per metre of slide. Pivot and roller held.
     """
-    lever = np.cross(kin.base_axis, points - BASE_POS_M)
+    lever = cross(kin.base_axis, points - BASE_POS_M)
     return np.where(IS_PALM[:, None], kin.base_axis, lever)

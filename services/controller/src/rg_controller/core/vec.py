@@ -22,6 +22,16 @@ def safe_normalize(v: np.ndarray, fallback: np.ndarray | None = None, eps: float
     return out, n
 
 
+def cross(a: np.ndarray, b: np.ndarray) -> np.ndarray:
+    """Cross product over the last axis (broadcasting); np.cross's axis handling costs ~10x
+    more on the (4, 3) arrays of this core."""
+    a = np.asarray(a, dtype=float)
+    b = np.asarray(b, dtype=float)
+    a0, a1, a2 = a[..., 0], a[..., 1], a[..., 2]
+    b0, b1, b2 = b[..., 0], b[..., 1], b[..., 2]
+    return np.stack([a1 * b2 - a2 * b1, a2 * b0 - a0 * b2, a0 * b1 - a1 * b0], axis=-1)
+
+
 def dot(a: np.ndarray, b: np.ndarray) -> np.ndarray:
     return np.einsum("...i,...i->...", a, b)
 
@@ -36,4 +46,4 @@ def rotate_about_axis(points: np.ndarray, origin: np.ndarray, axis: np.ndarray, 
     """Rodrigues rotation of points about unit ``axis`` through ``origin`` (broadcasting)."""
     r = points - origin
     c, s = np.cos(angle)[..., None], np.sin(angle)[..., None]
-    return origin + r * c + np.cross(axis, r) * s + axis * dot(axis, r)[..., None] * (1.0 - c)
+    return origin + r * c + cross(axis, r) * s + axis * dot(axis, r)[..., None] * (1.0 - c)
