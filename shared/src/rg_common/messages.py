@@ -215,11 +215,16 @@ class RollerState(Message):
     velocity: tuple[float, ...]
     effort: tuple[float, ...] | None = None
     names: tuple[str, ...] = hand.JOINT_NAMES
+    target: tuple[float, ...] | None = None
+    """Optional: the position targets the joints are servoing to right now (e.g. a grasp's
+    squeeze), so a controller can continue from them instead of from the measurement."""
 
     def _fields_to_wire(self) -> dict:
         d = {"stamp_s": self.stamp_s, "names": list(self.names), "position": list(self.position), "velocity": list(self.velocity)}
         if self.effort is not None:
             d["effort"] = list(self.effort)
+        if self.target is not None:
+            d["target"] = list(self.target)
         return d
 
     @classmethod
@@ -232,6 +237,7 @@ class RollerState(Message):
             position=r.vector("position", n),
             velocity=r.vector("velocity", n),
             effort=r.vector("effort", n, default=None),
+            target=r.vector("target", n, default=None),
         )
 
     def as_array(self) -> np.ndarray:

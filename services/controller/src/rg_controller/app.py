@@ -1,9 +1,7 @@
 """Controller service: runs the aim-and-roll core against whatever publishes ``state/rollers``.
 
 * Reads the newest ``state/rollers`` and ``state/object_pose`` (stale samples are refused).
-* Steps the core once per new ``state/rollers`` sample (the hand publishes at the control
-  rate, so the loop runs at 100 Hz in real time and keeps in step with a faster-than-real-time
-  sim), and publishes ``cmd/joints``.
+* Steps the core and publishes ``cmd/joints``.
 * Holds (publishes nothing, so the hand keeps its last targets) and says so on
   ``event/controller/log`` when the state is older than ``--deadline-s`` or when two hand
   backends (sim and hand_io) are alive at once.
@@ -11,14 +9,18 @@
   condition 3) or through the waypoints of ``srv/plan`` (conditions 1 and 2). Requests are
   queued and served one at a time (one hand, one motion).
 * Progress events on ``event/controller/progress``.
-* The episode starts from the last full command seen on ``cmd/joints`` (e.g. the sim's grasp
-  squeeze), else from the measured joints.
+* The core steps once per control period of the hand's own clock (``stamp_s`` of
+  ``state/rollers``), so it keeps in step with a sim running faster than real time.
+* An episode continues from the targets the hand reports (``RollerState.target``, e.g. the
+  grasp's squeeze), else from the last full command on ``cmd/joints``, else from the
+  measured joints.
 """
 
 from __future__ import annotations
 
 import argparse
 import logging
+import math
 import threading
 import time
 from dataclasses import dataclass, replace
@@ -47,6 +49,8 @@ from .core import ControllerConfig, Termination, init_state, step
 
 log = logging.getLogger("rg.controller")
 HAND_BACKENDS = ("sim", "hand_io")
+STAMP_SLACK_S = 1e-3
+"""A state sample counts as the next control period when its stamp is at most this early."""
 
 
 @dataclass(frozen=True)
@@ -217,11 +221,22 @@ class ControllerApp:
             self._progress("done", len(waypoints), len(waypoints), goal, pose, total_steps, "reached")
         return ManipulateReply(success, termination.value, pose, e_p, e_q, total_steps, reported)
 
-    def _drive_to(self, goal: Pose, deadline: float) -> tuple[Termination, int, Pose | None]:
-        """Run the core toward one waypoint; returns (termination, steps, last pose)."""
+    def _initial_targets(self) -> np.ndarray | None:
+        """What the joints are servoing to now: the hand's reported targets, else the last full
+        command on cmd/joints, else None (the core then starts from the measurement)."""
+        got = self.rollers.get()
+        if got is not None and got[0].target is not None:
+            return np.asarray(got[0].target)
         cmd = self.last_full_command.get()
-        state = init_state(np.asarray(cmd[0].position) if cmd else None)
+        return np.asarray(cmd[0].position) if cmd else None
+
+    def _drive_to(self, goal: Pose, deadline: float) -> tuple[Termination, int, Pose | None]:
+        """Run the core toward one waypoint, one step per control period of the hand's clock
+        (``stamp_s``); returns (termination, steps, last pose)."""
+        state = init_state(self._initial_targets())
         count = self.rollers.count
+        period = self.core.control_period_s
+        last_stamp = -math.inf
         pose: Pose | None = None
         while not self.node.stopping:
             if time.monotonic() > deadline:
@@ -236,6 +251,9 @@ class ControllerApp:
                 self._hold(str(e))
                 continue
             self._resume()
+            if rollers.stamp_s - last_stamp < period - STAMP_SLACK_S:
+                continue  # the hand publishes faster than the control rate
+            last_stamp = rollers.stamp_s
             pose = obj.pose
             targets, state, info = step(self.core, rollers.as_array(), pose, goal, state)
             if info.termination.done:
