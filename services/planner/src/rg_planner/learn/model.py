@@ -1,0 +1,364 @@
+"""The reachability classifier F(p_a, p_b) (paper IV-B-1): PointNet features of the object's
+point cloud posed at p_a and at p_b, then an MLP; and :class:`LearnedScorer`, the planner's
+batched ``Scorer``.
+
+Per point (the authors' variant, facts sheet): 12 features, the cloud posed at the start and at
+the goal, each re-centred on its centroid, plus both centroids::
+
+    f_i = [R_a (y_i - c), R_b (y_i - c), X_a + R_a c, X_b + R_b c]      c = mean_i y_i
+
+so the same object point is seen at both poses (the per-point motion is in the features).
+Coordinates are divided by ``INPUT_SCALE_M`` (5 cm) so inputs are O(1). A shared point-wise MLP
+(1-D convolutions of kernel 1) 12 -> 64 -> 128 -> 256, each layer batch norm + ReLU; every
+layer's output is pooled over the points and the pools concatenated, then an MLP -> 128 -> 64 -> 1
+(ReLU) and a sigmoid.
+
+Two changes from the authors' network, both switchable in :class:`ModelConfig`
+(``ModelConfig.paper()`` is their variant exactly, 1024 points):
+
+* ``pooling="meanmax"`` (default): mean *and* max pooling of each layer (2 x 448 = 896).
+  Mean pooling alone sees the average of the per-point features; max pooling keeps extremes
+  (the points that move most, a protruding handle, the points nearest a roller), which is what
+  the original PointNet relies on. Cost: nothing measurable (pooling is cheap next to the 128 ->
+  256 layer).
+* ``pose_features=True`` (default): 16 pose-pair features joined to the pooled vector before the
+  MLP: both positions (scaled), the world-frame relative rotation R_b R_a^T as a matrix (9,
+  continuous, unlike a rotation vector or quaternion at 180 degrees) and its angle / pi. The
+  controller acts on exactly these quantities (it steers along log(R_b R_a^T) and X_b - X_a), so
+  the classifier gets them directly instead of having to recover them from pooled point
+  statistics. They are invariant under the symmetry augmentation (R_b G (R_a G)^T = R_b R_a^T),
+  so the augmentation's label argument (``symmetry.py``) holds for the network's input too.
+
+Point count: ``n_points=256`` by default (the authors used 1024). The cost is linear in the
+point count and dominated by the 128 -> 256 layer; 256 points on a 68 mm object are ~10 mm apart,
+finer than the 21.5 mm-radius rollers and the 5 mm success tolerance, and give a 4x speed-up on
+CPU. Clouds are resampled to ``n_points`` by farthest-point sampling (deterministic, starting at
+the point farthest from the centroid, so it does not depend on the order of the points); training
+uses the same sampler from random starts, so inference inputs are in the training distribution.
+"""
+
+from __future__ import annotations
+
+import hashlib
+import math
+import os
+from collections import OrderedDict
+from dataclasses import asdict, dataclass, field
+from pathlib import Path
+from typing import Any, Callable
+
+import numpy as np
+import torch
+from torch import nn
+
+INPUT_SCALE_M = 0.05
+"""Coordinates (metres) are divided by this before entering the network."""
+POINT_FEATURES = 12
+POSE_FEATURES = 16
+POOLING = ("mean", "meanmax")
+MODEL_FORMAT = "rg-reach-model"
+MODEL_FORMAT_VERSION = 1
+DEFAULT_BATCH = 256
+"""Pairs per forward pass in the scorer: larger calls are chunked, which bounds memory (the widest
+layer holds batch x points x 256 floats: 256 x 256 x 256 x 4 B = 64 MB)."""
+CLOUD_CACHE_SIZE = 32
+EVAL_CHUNK_ROWS = 4096
+"""In eval mode the point MLP runs on about this many points (pairs x points) at a time."""
+
+
+@dataclass(frozen=True)
+class ModelConfig:
+    n_points: int = 256
+    point_widths: tuple[int, ...] = (64, 128, 256)
+    head_widths: tuple[int, ...] = (128, 64)
+    pooling: str = "meanmax"
+    pose_features: bool = True
+    dropout: float = 0.0
+
+    def __post_init__(self) -> None:
+        if self.pooling not in POOLING:
+            raise ValueError(f"pooling must be one of {POOLING}, got {self.pooling!r}")
+        if self.n_points < 1 or not self.point_widths or min(self.point_widths) < 1:
+            raise ValueError("n_points and point widths must be positive")
+        object.__setattr__(self, "point_widths", tuple(int(w) for w in self.point_widths))
+        object.__setattr__(self, "head_widths", tuple(int(w) for w in self.head_widths))
+
+    @staticmethod
+    def paper() -> "ModelConfig":
+        """The authors' network: 1024 points, mean pooling, no pose features."""
+        return ModelConfig(n_points=1024, pooling="mean", pose_features=False)
+
+    def to_dict(self) -> dict[str, Any]:
+        d = asdict(self)
+        d["point_widths"] = list(self.point_widths)
+        d["head_widths"] = list(self.head_widths)
+        return d
+
+    @staticmethod
+    def from_dict(d: dict[str, Any]) -> "ModelConfig":
+        known = set(ModelConfig.__dataclass_fields__)
+        return ModelConfig(**{k: (tuple(v) if isinstance(v, list) else v) for k, v in d.items() if k in known})
+
+
+def quat_to_matrix_torch(q: torch.Tensor) -> torch.Tensor:
+    """``(..., 4)`` wxyz quaternions (normalised here) to ``(..., 3, 3)`` rotation matrices."""
+    q = q / q.norm(dim=-1, keepdim=True).clamp_min(1e-12)
+    w, x, y, z = q.unbind(-1)
+    return torch.stack(
+        [
+            1 - 2 * (y * y + z * z), 2 * (x * y - w * z), 2 * (x * z + w * y),
+            2 * (x * y + w * z), 1 - 2 * (x * x + z * z), 2 * (y * z - w * x),
+            2 * (x * z - w * y), 2 * (y * z + w * x), 1 - 2 * (x * x + y * y),
+        ],
+        dim=-1,
+    ).reshape(*q.shape[:-1], 3, 3)
+
+
+def pair_features(points: torch.Tensor, starts: torch.Tensor, goals: torch.Tensor, with_pose: bool) -> tuple[torch.Tensor, torch.Tensor | None]:
+    """Per-point features ``(B, P, 12)`` and pose-pair features ``(B, 16)`` (or None).
+
+    ``points``: ``(P, 3)`` shared by the batch, or ``(B, P, 3)``; ``starts``/``goals``: ``(B, 7)``."""
+    ra = quat_to_matrix_torch(starts[:, 3:7])
+    rb = quat_to_matrix_torch(goals[:, 3:7])
+    if points.dim() == 2:
+        c = points.mean(dim=0)
+        y = points - c
+        ya = torch.einsum("bij,pj->bpi", ra, y)
+        yb = torch.einsum("bij,pj->bpi", rb, y)
+        ca = starts[:, :3] + ra @ c
+        cb = goals[:, :3] + rb @ c
+    else:
+        c = points.mean(dim=1)
+        y = points - c[:, None, :]
+        ya = torch.einsum("bij,bpj->bpi", ra, y)
+        yb = torch.einsum("bij,bpj->bpi", rb, y)
+        ca = starts[:, :3] + torch.einsum("bij,bj->bi", ra, c)
+        cb = goals[:, :3] + torch.einsum("bij,bj->bi", rb, c)
+    b, p = ya.shape[0], ya.shape[1]
+    centres = torch.cat([ca, cb], dim=1)[:, None, :].expand(b, p, 6)
+    feats = torch.cat([ya, yb, centres], dim=2) / INPUT_SCALE_M
+    if not with_pose:
+        return feats, None
+    rel = rb @ ra.transpose(1, 2)
+    cos = ((rel.diagonal(dim1=1, dim2=2).sum(-1) - 1.0) / 2.0).clamp(-1.0, 1.0)
+    angle = torch.acos(cos) / math.pi
+    pose = torch.cat([starts[:, :3] / INPUT_SCALE_M, goals[:, :3] / INPUT_SCALE_M, rel.reshape(b, 9), angle[:, None]], dim=1)
+    return feats, pose
+
+
+class ReachabilityNet(nn.Module):
+    """``forward(points, starts, goals) -> logits (B,)``; :meth:`probability` applies the sigmoid."""
+
+    def __init__(self, config: ModelConfig | None = None) -> None:
+        super().__init__()
+        self.config = config or ModelConfig()
+        cfg = self.config
+        widths = (POINT_FEATURES,) + cfg.point_widths
+        self.point_layers = nn.ModuleList(nn.Linear(a, b) for a, b in zip(widths[:-1], widths[1:]))
+        self.point_norms = nn.ModuleList(nn.BatchNorm1d(w) for w in cfg.point_widths)
+        pooled = sum(cfg.point_widths) * (2 if cfg.pooling == "meanmax" else 1)
+        head_in = pooled + (POSE_FEATURES if cfg.pose_features else 0)
+        layers: list[nn.Module] = []
+        for w in cfg.head_widths:
+            layers += [nn.Linear(head_in, w), nn.ReLU()]
+            if cfg.dropout > 0:
+                layers.append(nn.Dropout(cfg.dropout))
+            head_in = w
+        layers.append(nn.Linear(head_in, 1))
+        self.head = nn.Sequential(*layers)
+
+    def forward(self, points: torch.Tensor, starts: torch.Tensor, goals: torch.Tensor) -> torch.Tensor:
+        feats, pose = pair_features(points, starts, goals, self.config.pose_features)
+        pooled = self._pool_train(feats) if self.training else self._pool_eval(feats)
+        z = torch.cat([pooled] + ([pose] if pose is not None else []), dim=1)
+        return self.head(z).squeeze(-1)
+
+    def _pool(self, hb: torch.Tensor, pools: list[torch.Tensor]) -> None:
+        pools.append(hb.mean(dim=1))
+        if self.config.pooling == "meanmax":
+            pools.append(hb.amax(dim=1))
+
+    def _pool_train(self, feats: torch.Tensor) -> torch.Tensor:
+        b, p, _ = feats.shape
+        h = feats.reshape(b * p, POINT_FEATURES)
+        pools: list[torch.Tensor] = []
+        for lin, bn in zip(self.point_layers, self.point_norms):
+            h = torch.relu(bn(lin(h)))
+            self._pool(h.reshape(b, p, -1), pools)
+        return torch.cat(pools, dim=1)
+
+    def folded_point_layers(self) -> list[tuple[torch.Tensor, torch.Tensor]]:
+        """(W', b') per point layer with the eval-mode batch norm folded into the linear map:
+        gamma (W x + b - mu) / sqrt(var + eps) + beta = W' x + b'."""
+        out = []
+        for lin, bn in zip(self.point_layers, self.point_norms):
+            scale = bn.weight / torch.sqrt(bn.running_var + bn.eps)
+            out.append(((lin.weight * scale[:, None]).t().contiguous(), (lin.bias - bn.running_mean) * scale + bn.bias))
+        return out
+
+    def _pool_eval(self, feats: torch.Tensor) -> torch.Tensor:
+        """Same result as the training path in eval mode, faster on CPU: batch norm folded into
+        the linear maps, in-place ReLU, and the batch taken a few pairs at a time so that each
+        chunk's activations stay in cache (measured ~2x faster than one big batch here)."""
+        b, p, _ = feats.shape
+        layers = self.folded_point_layers()
+        chunk = max(1, EVAL_CHUNK_ROWS // p)
+        out = []
+        for i in range(0, b, chunk):
+            f = feats[i:i + chunk]
+            n = f.shape[0]
+            h = f.reshape(n * p, POINT_FEATURES)
+            pools: list[torch.Tensor] = []
+            for w, bias in layers:
+                h = torch.addmm(bias, h, w).relu_()
+                self._pool(h.view(n, p, -1), pools)
+            out.append(torch.cat(pools, dim=1))
+        return torch.cat(out, dim=0)
+
+    def probability(self, points: torch.Tensor, starts: torch.Tensor, goals: torch.Tensor) -> torch.Tensor:
+        return torch.sigmoid(self.forward(points, starts, goals))
+
+
+def parameter_count(model: nn.Module) -> int:
+    return sum(p.numel() for p in model.parameters())
+
+
+# ------------------------------------------------------------------------ point clouds
+def farthest_point_sample(points: np.ndarray, n: int, start: int | None = None) -> np.ndarray:
+    """``n`` points by farthest-point sampling; ``start`` the first index (default: the point
+    farthest from the centroid, so the result does not depend on the point order). With fewer
+    than ``n`` points, all are kept and the rest repeat the FPS order from the beginning."""
+    pts = np.asarray(points, dtype=float)
+    if pts.ndim != 2 or pts.shape[1] != 3 or pts.shape[0] < 1:
+        raise ValueError(f"a point cloud must be (M, 3) with M >= 1, got {pts.shape}")
+    if not np.all(np.isfinite(pts)):
+        raise ValueError("point cloud holds non-finite values")
+    m = pts.shape[0]
+    k = min(n, m)
+    if start is None:
+        start = int(np.argmax(np.sum((pts - pts.mean(axis=0)) ** 2, axis=1)))
+    idx = np.empty(k, dtype=np.int64)
+    idx[0] = start
+    d = np.sum((pts - pts[start]) ** 2, axis=1)
+    for i in range(1, k):
+        j = int(np.argmax(d))
+        idx[i] = j
+        d = np.minimum(d, np.sum((pts - pts[j]) ** 2, axis=1))
+    if k < n:
+        idx = np.resize(idx, n)
+    return pts[idx]
+
+
+def cloud_bank(points: np.ndarray, n: int, copies: int, rng: np.random.Generator) -> np.ndarray:
+    """``copies`` FPS subsets ``(copies, n, 3)`` from random start points (training inputs)."""
+    pts = np.asarray(points, dtype=float)
+    starts = rng.integers(0, pts.shape[0], size=copies)
+    return np.stack([farthest_point_sample(pts, n, int(s)) for s in starts])
+
+
+# ------------------------------------------------------------------------ model files
+def save_model(path: str | os.PathLike, model: ReachabilityNet, meta: dict[str, Any] | None = None) -> Path:
+    """Write weights + config + metadata atomically (``torch.load(weights_only=True)`` safe)."""
+    path = Path(path)
+    path.parent.mkdir(parents=True, exist_ok=True)
+    blob = {
+        "format": MODEL_FORMAT,
+        "format_version": MODEL_FORMAT_VERSION,
+        "config": model.config.to_dict(),
+        "state_dict": {k: v.detach().cpu() for k, v in model.state_dict().items()},
+        "meta": meta or {},
+    }
+    tmp = path.with_name(f".{path.name}.{os.getpid()}.tmp")
+    torch.save(blob, tmp)
+    os.replace(tmp, path)
+    return path
+
+
+def load_model(path: str | os.PathLike, device: str | torch.device = "cpu") -> tuple[ReachabilityNet, dict[str, Any]]:
+    blob = torch.load(Path(path), map_location=device, weights_only=True)
+    if not isinstance(blob, dict) or blob.get("format") != MODEL_FORMAT:
+        raise ValueError(f"{path} is not a {MODEL_FORMAT} file")
+    if int(blob.get("format_version", -1)) > MODEL_FORMAT_VERSION:
+        raise ValueError(f"{path}: model format {blob.get('format_version')} is newer than this code")
+    model = ReachabilityNet(ModelConfig.from_dict(blob["config"]))
+    model.load_state_dict(blob["state_dict"])
+    model.to(device).eval()
+    return model, dict(blob.get("meta", {}))
+
+
+# ------------------------------------------------------------------------ the planner's scorer
+def _default_cloud_provider(name: str) -> np.ndarray:
+    """Point cloud of a known object by name, from the simulator's seeded surface sampler."""
+    try:
+        from rg_sim.objects import sample_surface  # optional: the planner does not depend on rg_sim
+    except ImportError as exc:
+        raise LookupError(f"no point cloud for {name!r}: rg_sim is not installed; pass an (M, 3) array") from exc
+    return sample_surface(name, 1024, 0)
+
+
+@dataclass
+class LearnedScorer:
+    """The planner's ``Scorer`` backed by a :class:`ReachabilityNet`.
+
+    ``score(cloud, starts, goals)``: ``cloud`` is an ``(M, 3)`` object-frame point cloud (metres),
+    or a known object's name (resolved by ``cloud_provider``, default the simulator's sampler);
+    it is resampled to the model's point count once and cached (by content). Pairs are scored in
+    chunks of ``batch_size`` under ``torch.inference_mode``; returns ``(N,)`` float64 in [0, 1].
+    """
+
+    model: ReachabilityNet
+    device: str = "cpu"
+    batch_size: int = DEFAULT_BATCH
+    cloud_provider: Callable[[str], np.ndarray] = _default_cloud_provider
+    name: str = ""
+    meta: dict[str, Any] = field(default_factory=dict)
+    _cache: OrderedDict = field(default_factory=OrderedDict, init=False, repr=False)
+
+    def __post_init__(self) -> None:
+        self.model.to(self.device).eval()
+        if self.batch_size < 1:
+            raise ValueError("batch_size must be positive")
+
+    @property
+    def n_points(self) -> int:
+        return self.model.config.n_points
+
+    def _key(self, cloud: Any) -> tuple:
+        if isinstance(cloud, str):
+            return ("name", cloud)
+        arr = np.ascontiguousarray(np.asarray(cloud, dtype=float))
+        return ("array", arr.shape, hashlib.sha1(arr.tobytes()).hexdigest())
+
+    def prepare(self, cloud: Any) -> torch.Tensor:
+        """The cloud resampled to ``n_points`` as a float32 tensor on the device (cached)."""
+        key = self._key(cloud)
+        hit = self._cache.get(key)
+        if hit is not None:
+            self._cache.move_to_end(key)
+            return hit
+        pts = self.cloud_provider(cloud) if isinstance(cloud, str) else np.asarray(cloud, dtype=float)
+        t = torch.as_tensor(farthest_point_sample(pts, self.n_points), dtype=torch.float32, device=self.device)
+        self._cache[key] = t
+        while len(self._cache) > CLOUD_CACHE_SIZE:
+            self._cache.popitem(last=False)
+        return t
+
+    def score(self, cloud: Any, starts: np.ndarray, goals: np.ndarray) -> np.ndarray:
+        starts = np.asarray(starts, dtype=float)
+        goals = np.asarray(goals, dtype=float)
+        if starts.ndim != 2 or starts.shape[1] != 7 or starts.shape != goals.shape:
+            raise ValueError(f"starts and goals must both be (N, 7), got {starts.shape} and {goals.shape}")
+        if not (np.all(np.isfinite(starts)) and np.all(np.isfinite(goals))):
+            raise ValueError("poses must be finite")
+        pts = self.prepare(cloud)
+        n = starts.shape[0]
+        out = np.empty(n, dtype=float)
+        if n == 0:
+            return out
+        s_all = torch.as_tensor(starts, dtype=torch.float32, device=self.device)
+        g_all = torch.as_tensor(goals, dtype=torch.float32, device=self.device)
+        with torch.inference_mode():
+            for i in range(0, n, self.batch_size):
+                p = self.model.probability(pts, s_all[i:i + self.batch_size], g_all[i:i + self.batch_size])
+                out[i:i + self.batch_size] = p.double().cpu().numpy()
+        return np.clip(out, 0.0, 1.0)
