@@ -118,7 +118,8 @@ class SimService:
         stamp = self.epoch_s + self.clock_s
         s = self.sim
         state = RollerState(stamp_s=stamp, position=tuple(s.joint_positions().tolist()),
-                            velocity=tuple(s.joint_velocities().tolist()), effort=tuple(s.joint_efforts().tolist()))
+                            velocity=tuple(s.joint_velocities().tolist()), effort=tuple(s.joint_efforts().tolist()),
+                            target=tuple(s.targets().tolist()))
         pose = ObjectPose(stamp_s=stamp, pose=s.object_pose(), source=TRUTH_SOURCE)
         return state, pose
 
