@@ -344,8 +344,8 @@ class LearnedScorer:
         return t
 
     def score(self, cloud: Any, starts: np.ndarray, goals: np.ndarray) -> np.ndarray:
-        starts = np.asarray(starts, dtype=float)
-        goals = np.asarray(goals, dtype=float)
+        starts = np.ascontiguousarray(starts, dtype=float)
+        goals = np.ascontiguousarray(goals, dtype=float)
         if starts.ndim != 2 or starts.shape[1] != 7 or starts.shape != goals.shape:
             raise ValueError(f"starts and goals must both be (N, 7), got {starts.shape} and {goals.shape}")
         if not (np.all(np.isfinite(starts)) and np.all(np.isfinite(goals))):
