@@ -28,6 +28,7 @@ N_REQUESTS = 1000
 BATCH = 50
 """Queries in flight at once; then every answer of the batch is collected."""
 QUERY_TIMEOUT_S = 10.0
+BIG_QUERY_TIMEOUT_S = 30.0
 FIELDS = ("object", "points", "start", "goal", "seed", "max_iterations", "timeout_s", "schema")
 SMALL_BUDGET = {"max_iterations": 30, "timeout_s": 0.3}
 """Mutated requests change one field, so those that stay valid plan within this budget."""
@@ -125,12 +126,12 @@ def specials() -> list[tuple[str, bytes, str]]:
     ]
 
 
-def corpus(seed: int = 1234) -> list[tuple[str, bytes, str, str | None]]:
-    """(name, payload, parameters, encoding) x N_REQUESTS, deterministic."""
+def corpus(count: int, seed: int = 1234) -> list[tuple[str, bytes, str, str | None]]:
+    """(name, payload, parameters, encoding) x count small random requests, deterministic."""
     rng = random.Random(seed)
-    out: list[tuple[str, bytes, str, str | None]] = [(n, p, q, None) for n, p, q in specials()]
+    out: list[tuple[str, bytes, str, str | None]] = []
     encodings = [None, "application/msgpack", "application/json", "text/plain", "zenoh/bytes"]
-    while len(out) < N_REQUESTS:
+    while len(out) < count:
         r = rng.random()
         if r < 0.25:
             n = rng.choice([0, 1, 2, 8, 100, 3000])
@@ -161,39 +162,57 @@ def svc():
         yield s
 
 
+class Tally:
+    def __init__(self):
+        self.ok = 0
+        self.codes: dict[str, int] = {}
+        self.internal: list[str] = []
+        self.unanswered: list[str] = []
+
+    def add(self, name: str, got) -> None:
+        if len(got) != 1:
+            self.unanswered.append(f"{name}: {len(got)} answers")
+            return
+        a = got[0]
+        if a.ok:
+            self.ok += 1
+            return
+        try:
+            err = a.data
+        except Exception:  # e.g. Zenoh's own "Timeout" error reply
+            self.unanswered.append(f"{name}: {a.payload[:60]!r}")
+            return
+        assert isinstance(err, dict) and set(err) >= {"error", "detail"}, (name, err)
+        self.codes[err["error"]] = self.codes.get(err["error"], 0) + 1
+        if err["error"] == "internal_error":
+            self.internal.append(f"{name}: {err['detail'][:120]}")
+
+
 def test_fuzz_never_stops_the_service(svc):
-    sent = unanswered = ok = 0
-    codes: dict[str, int] = {}
-    internal: list[str] = []
-    items = corpus()
+    tally = Tally()
+    # the big and the deep one at a time (megabytes in flight at once congest a loaded machine's
+    # loopback and get dropped in transit, which says nothing about the service)
+    big = specials()
+    for name, payload, params in big:
+        sel = f"{KEY}?{params}" if params else KEY
+        tally.add(name, answers(svc.session.get(sel, payload=payload, timeout=BIG_QUERY_TIMEOUT_S)))
+    # the small random ones BATCH at a time
+    items = corpus(N_REQUESTS - len(big))
     for start in range(0, len(items), BATCH):
         pending = []
         for name, payload, params, enc in items[start:start + BATCH]:
             sel = f"{KEY}?{params}" if params else KEY
             kw = {"encoding": zenoh.Encoding(enc)} if enc else {}
             pending.append((name, svc.session.get(sel, payload=payload, timeout=QUERY_TIMEOUT_S, **kw)))
-            sent += 1
         for name, handler in pending:
-            got = answers(handler)
-            if len(got) != 1:
-                unanswered += 1
-                continue
-            a = got[0]
-            if a.ok:
-                ok += 1
-                continue
-            err = a.data
-            assert set(err) >= {"error", "detail"}, (name, err)
-            codes[err["error"]] = codes.get(err["error"], 0) + 1
-            if err["error"] == "internal_error":
-                internal.append(f"{name}: {err['detail'][:120]}")
-    print(f"fuzz: {ok} ok, codes {codes}, internal {internal}")
-    assert sent == N_REQUESTS
-    assert unanswered == 0, f"{unanswered} queries got no single answer; codes {codes}"
+            tally.add(name, answers(handler))
+    print(f"fuzz: {tally.ok} ok, codes {tally.codes}, internal {tally.internal}")
+    assert not tally.unanswered, tally.unanswered
+    assert tally.ok + sum(tally.codes.values()) == N_REQUESTS
     # "internal_error" means an exception escaped validation. Known: the common codec lets
     # json's RecursionError through for very deep JSON (reported; the service survives it).
-    assert all(i.startswith("deep JSON") for i in internal), internal
-    assert ok < N_REQUESTS and len(codes) >= 5, codes
+    assert all(i.startswith("deep JSON") for i in tally.internal), tally.internal
+    assert tally.codes.get("too_large") == 1 and tally.ok < N_REQUESTS and len(tally.codes) >= 5, tally.codes
 
     # still serving, and correctly
     a = ask(svc.session, cube_request(seed=11))
