@@ -82,8 +82,9 @@ class TypedPublisher:
 class ServiceNode:
     """One service's Zenoh presence; use as a context manager."""
 
-    def __init__(self, service: str, hand: str, config: zenoh.Config):
+    def __init__(self, service: str, hand: str, config: zenoh.Config, announce_on_enter: bool = True):
         self.service = service
+        self.announce_on_enter = announce_on_enter
         self.hand = hand
         self.config = config
         self.stop_event = threading.Event()
@@ -98,9 +99,16 @@ class ServiceNode:
     # -------------------------------------------------------------- lifecycle
     def __enter__(self) -> "ServiceNode":
         self.session = zenoh.open(self.config)
-        self._token = self.session.liveliness().declare_token(keys.alive(self.service, self.hand))
-        log.info("%s up as %s", self.service, keys.alive(self.service, self.hand))
+        if self.announce_on_enter:
+            self.announce()
         return self
+
+    def announce(self) -> None:
+        """Declare the liveliness token ``rg/<hand>/alive/<service>`` (once): call it when
+        every subscriber and queryable is declared, so that 'alive' means 'ready'."""
+        if self._token is None and self.session is not None:
+            self._token = self.session.liveliness().declare_token(keys.alive(self.service, self.hand))
+            log.info("%s ready as %s", self.service, keys.alive(self.service, self.hand))
 
     def __exit__(self, *exc) -> None:
         self.close()
@@ -283,17 +291,20 @@ def service_arg_parser(service: str, description: str) -> argparse.ArgumentParse
 def run_service(service: str, args: argparse.Namespace, body: Callable[[ServiceNode], None]) -> int:
     """Common main: logging, signals, node lifecycle. ``body(node)`` declares and runs.
 
-    ``body`` should return when ``node.stopping`` (or call ``node.wait()``); the node is
-    closed afterwards in any case. Returns the process exit code.
+    ``body`` either declares what it needs and returns (the runtime then announces the
+    liveliness token and waits for the stop signal), or runs its own loop until
+    ``node.stopping``, calling ``node.announce()`` once it is ready. The node is closed
+    afterwards in any case. Returns the process exit code.
     """
     configure_logging(service, args.log_level)
     stop = threading.Event()
     install_stop_signals(stop)
     try:
-        node = ServiceNode(service, args.hand, config_from_args(args))
+        node = ServiceNode(service, args.hand, config_from_args(args), announce_on_enter=False)
         node.stop_event = stop
         with node:
             body(node)
+            node.announce()
             node.wait()
     except zenoh.ZError as e:
         log.error("zenoh: %s", e)

@@ -55,6 +55,7 @@ def run(node: ServiceNode, args: argparse.Namespace) -> None:
         recorder.start()
         if args.out:
             log.info("writing %s", os.path.abspath(args.out))
+        node.announce()
         node.wait()
     finally:
         try:

@@ -148,6 +148,7 @@ def run(node: ServiceNode, cfg: SimServiceConfig) -> None:
     log.info("sim: %s, timestep %.4g s, rate factor %s, state at %.0f Hz, object pose %s",
              cfg.object_name, cfg.timestep_s, cfg.rate_factor or "unlimited", cfg.state_rate_hz,
              "published" if pub_pose else "truth only")
+    node.announce()  # everything is declared: alive means ready
     anchor_mono, anchor_clock = time.monotonic(), svc.clock_s
     while not node.stopping:
         state, truth = svc.advance()
