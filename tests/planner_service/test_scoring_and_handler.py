@@ -234,6 +234,24 @@ def test_capped_tree_keeps_a_tree_and_the_path(n, cap):
     np.testing.assert_array_equal(pos[chain[::-1]], tr.positions_m[list(tr.path_indices)])
 
 
+def test_capped_tree_without_a_path_keeps_the_oldest_nodes():
+    tr = random_trace(500, seed=3)
+    tr = TreeTrace(tr.poses, tr.parents, tr.edge_scores, tr.iterations_added, tr.depths, ())
+    pos, parents = capped_tree(tr, 40)
+    np.testing.assert_array_equal(parents, tr.parents[:40])
+    np.testing.assert_array_equal(pos, tr.positions_m[:40])
+
+
+def test_events_are_capped():
+    app, node = make_app(trace_max_nodes=16)
+    for req in (cube_request(seed=2), {"object": "cube", "start": IDENTITY, "goal": HALF_TURN_X, "max_iterations": 30}):
+        app.handle(decode(req))
+    for ev in node.publishers[keys.event_plan(HAND)].sent:
+        parents = np.array(ev.tree_parent)
+        assert 2 <= len(parents) <= 16 and len(ev.tree_pos_m) == len(parents)
+        assert parents[0] == -1 and (parents[1:] < np.arange(1, len(parents))).all() and (parents[1:] >= 0).all()
+
+
 # ------------------------------------------------------------------ the handler, directly
 def make_app(provider=None, **cfg) -> tuple[PlannerApp, StubNode]:
     node = StubNode()
