@@ -81,9 +81,11 @@ def describe_pose(p: Pose) -> str:
     rv = np.degrees(quat_to_rotvec(p.quat))
     ang = float(np.linalg.norm(rv))
     axis = rv / ang if ang > 1e-9 else np.zeros(3)
-    pos_mm = 1000 * p.position
-    return (f"pos [{pos_mm[0]:+.1f}, {pos_mm[1]:+.1f}, {pos_mm[2]:+.1f}] mm, "
-            f"rot {ang:.1f} deg about [{axis[0]:+.2f}, {axis[1]:+.2f}, {axis[2]:+.2f}]")
+    pos_mm = 1000 * p.position + 0.0  # + 0.0 turns -0.0 into 0.0
+    where = f"pos [{pos_mm[0]:+.1f}, {pos_mm[1]:+.1f}, {pos_mm[2]:+.1f}] mm"
+    if ang < 0.05:
+        return f"{where}, no rotation"
+    return f"{where}, rot {ang:.1f} deg about [{axis[0]:+.2f}, {axis[1]:+.2f}, {axis[2]:+.2f}]"
 
 
 def _open(args: argparse.Namespace) -> zenoh.Session:

@@ -63,6 +63,7 @@ def cmd_demo(args: argparse.Namespace) -> int:
     if record:
         services.append("recorder")
     extra = {
+        "router": ["--log-level", args.log_level],
         "sim": ["--rate-factor", str(args.rate_factor), "--log-level", args.log_level],
         "controller": ["--log-level", args.log_level],
         "planner": args.planner_args.split() + ["--log-level", args.log_level],

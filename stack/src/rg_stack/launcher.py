@@ -88,7 +88,8 @@ def plan_stack(
             services.append(RECORDER)
     extra_args = extra_args or {}
     plan = StackPlan(hand, endpoint)
-    plan.processes.append(ProcessSpec(ROUTER, (python, "-m", "rg_stack.router", "--listen", endpoint), has_token=False))
+    router_argv = (python, "-m", "rg_stack.router", "--listen", endpoint, *extra_args.get(ROUTER, ()))
+    plan.processes.append(ProcessSpec(ROUTER, router_argv, has_token=False))
     # recorder first so that it sees the others arrive
     for name in sorted(services, key=lambda n: n != RECORDER):
         argv = [python, "-m", SERVICE_MODULES[name], "--hand", hand, "--connect", endpoint]

@@ -1,0 +1,30 @@
+"""The README's main command, as a user runs it (own router on a free port, short budget)."""
+
+from __future__ import annotations
+
+import subprocess
+import sys
+
+from rerun.chunk import RrdReader
+
+from tests.zenoh_helpers import endpoint, free_port
+
+
+def test_rg_demo_succeeds_and_writes_a_recording(tmp_path):
+    rrd = tmp_path / "demo.rrd"
+    out = subprocess.run([sys.executable, "-m", "rg_stack", "demo", "--record", str(rrd), "--rate-factor", "2",
+                          "--timeout-s", "30", "--listen", endpoint(free_port())],
+                         capture_output=True, text=True, timeout=180)
+    assert out.returncode == 0, out.stdout + out.stderr
+    assert "demo: SUCCESS (reached)" in out.stdout
+    # the summary's errors are within the success thresholds
+    line = next(ln for ln in out.stdout.splitlines() if "errors:" in ln)
+    pos_mm = float(line.split("position")[1].split("mm")[0])
+    ori = float(line.split("orientation")[1].split("(")[0])
+    assert pos_mm < 5.0 and ori < 0.05
+    # the recording holds the streams of the run
+    reader = RrdReader(str(rrd))
+    paths = set()
+    for chunk in reader.stream().to_chunks():
+        paths.add(str(chunk.entity_path))
+    assert {"/rg/rg3/state/rollers/position", "/rg/rg3/cmd/joints/position"} <= paths, sorted(paths)[:20]
