@@ -90,6 +90,9 @@ damping at the inertias below and stable up to a 2 ms step; the authors' kv * ge
 4000 would make base and palm time constants of 4 s and 13 s)."""
 
 # ------------------------------------------------------------------ masses (assumptions)
+GRAVCOMP = 1
+"""Hand bodies are gravity-compensated: the real servos hold their links' weight at the
+commanded position (integral action, stiff gearing), so a target means a position."""
 LINK_MASS_KG = 0.05
 STEER_MASS_KG = 0.01
 ROLLER_MASS_KG = 0.03
@@ -139,7 +142,7 @@ def _roller_bodies(f: hand.FingerSpec, axis, indent: str) -> str:
     r = hand.ROLLER_RADIUS_M
     i_r = 0.4 * ROLLER_MASS_KG * r * r
     return "\n".join([
-        f'{indent}<body name="{f.name}_roller">',
+        f'{indent}<body name="{f.name}_roller" gravcomp="{GRAVCOMP}">',
         f'{indent}  <inertial pos="0 0 0" mass="{_fmt(ROLLER_MASS_KG)}" diaginertia="{_v([i_r] * 3)}"/>',
         f'{indent}  <joint name="{f.name}_roller" class="roller" axis="{_v(axis)}"/>',
         f'{indent}  <geom name="{f.name}_roller" class="roller" size="{_fmt(r)}"/>',
@@ -155,11 +158,11 @@ def _revolute_finger(f: hand.FingerSpec) -> str:
     n = np.asarray(f.inward_normal)
     i_link = LINK_MASS_KG * L * L / 12.0
     return "\n".join([
-        f'    <body name="{f.name}_finger" pos="{_v(f.base_pos_m)}">',
+        f'    <body name="{f.name}_finger" pos="{_v(f.base_pos_m)}" gravcomp="{GRAVCOMP}">',
         f'      <inertial pos="0 0 {_fmt(L / 2)}" mass="{_fmt(LINK_MASS_KG)}" diaginertia="{_v([i_link, i_link, 1e-6])}"/>',
         f'      <joint name="{f.name}_base" class="base" axis="{_v(z1)}"/>',
         f'      <geom class="visual" type="capsule" fromto="0 0 0 0 0 {_fmt(L - 1.2 * hand.ROLLER_RADIUS_M)}" size="{_fmt(LINK_VIS_RADIUS_M)}"/>',
-        f'      <body name="{f.name}_steer" pos="0 0 {_fmt(L)}">',
+        f'      <body name="{f.name}_steer" pos="0 0 {_fmt(L)}" gravcomp="{GRAVCOMP}">',
         f'        <inertial pos="0 0 0" mass="{_fmt(STEER_MASS_KG)}" diaginertia="{_v([STEER_INERTIA] * 3)}"/>',
         f'        <joint name="{f.name}_pivot" class="pivot" axis="{_v(n)}"/>',
         _roller_bodies(f, z1, "        "),
@@ -171,11 +174,11 @@ def _revolute_finger(f: hand.FingerSpec) -> str:
 def _palm(f: hand.FingerSpec) -> str:
     h = PALM_STEER_HEIGHT_M
     return "\n".join([
-        f'    <body name="{f.name}_finger" pos="{_v(f.base_pos_m)}">',
+        f'    <body name="{f.name}_finger" pos="{_v(f.base_pos_m)}" gravcomp="{GRAVCOMP}">',
         f'      <inertial pos="0 0 0" mass="{_fmt(CARRIAGE_MASS_KG)}" diaginertia="1e-5 1e-5 1e-5"/>',
         f'      <joint name="{f.name}_base" class="palm" type="slide" axis="0 0 1"/>',
         f'      <geom class="visual" type="cylinder" fromto="0 0 -0.01 0 0 {_fmt(h - 1.2 * hand.ROLLER_RADIUS_M)}" size="0.012"/>',
-        f'      <body name="{f.name}_steer" pos="0 0 {_fmt(h)}">',
+        f'      <body name="{f.name}_steer" pos="0 0 {_fmt(h)}" gravcomp="{GRAVCOMP}">',
         f'        <inertial pos="0 0 0" mass="{_fmt(STEER_MASS_KG)}" diaginertia="{_v([STEER_INERTIA] * 3)}"/>',
         f'        <joint name="{f.name}_pivot" class="pivot" axis="0 0 1"/>',
         _roller_bodies(f, (1.0, 0.0, 0.0), "        "),

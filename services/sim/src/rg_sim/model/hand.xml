@@ -33,14 +33,14 @@
   </default>
   <worldbody>
     <geom name="base_plate" class="plate" size="0.09 0.09 0.005" pos="0 0 -0.13"/>
-    <body name="A_finger" pos="0 0.048 -0.115">
+    <body name="A_finger" pos="0 0.048 -0.115" gravcomp="1">
       <inertial pos="0 0 0.06175" mass="0.05" diaginertia="6.35510417e-05 6.35510417e-05 1e-06"/>
       <joint name="A_base" range="-0.174532925 0.261799388" class="base" axis="-1 0 0"/>
       <geom class="visual" type="capsule" fromto="0 0 0 0 0 0.0977" size="0.006"/>
-      <body name="A_steer" pos="0 0 0.1235">
+      <body name="A_steer" pos="0 0 0.1235" gravcomp="1">
         <inertial pos="0 0 0" mass="0.01" diaginertia="1e-06 1e-06 1e-06"/>
         <joint name="A_pivot" range="-3.14159265 3.14159265" class="pivot" axis="0 -1 0"/>
-        <body name="A_roller">
+        <body name="A_roller" gravcomp="1">
           <inertial pos="0 0 0" mass="0.03" diaginertia="5.547e-06 5.547e-06 5.547e-06"/>
           <joint name="A_roller" class="roller" axis="-1 0 0"/>
           <geom name="A_roller" class="roller" size="0.0215"/>
@@ -49,14 +49,14 @@
         </body>
       </body>
     </body>
-    <body name="B_finger" pos="-0.0415692194 -0.024 -0.115">
+    <body name="B_finger" pos="-0.0415692194 -0.024 -0.115" gravcomp="1">
       <inertial pos="0 0 0.06175" mass="0.05" diaginertia="6.35510417e-05 6.35510417e-05 1e-06"/>
       <joint name="B_base" range="-0.174532925 0.261799388" class="base" axis="0.5 -0.866025404 0"/>
       <geom class="visual" type="capsule" fromto="0 0 0 0 0 0.0977" size="0.006"/>
-      <body name="B_steer" pos="0 0 0.1235">
+      <body name="B_steer" pos="0 0 0.1235" gravcomp="1">
         <inertial pos="0 0 0" mass="0.01" diaginertia="1e-06 1e-06 1e-06"/>
         <joint name="B_pivot" range="-3.14159265 3.14159265" class="pivot" axis="0.866025404 0.5 0"/>
-        <body name="B_roller">
+        <body name="B_roller" gravcomp="1">
           <inertial pos="0 0 0" mass="0.03" diaginertia="5.547e-06 5.547e-06 5.547e-06"/>
           <joint name="B_roller" class="roller" axis="0.5 -0.866025404 0"/>
           <geom name="B_roller" class="roller" size="0.0215"/>
@@ -65,14 +65,14 @@
         </body>
       </body>
     </body>
-    <body name="C_finger" pos="0.0415692194 -0.024 -0.115">
+    <body name="C_finger" pos="0.0415692194 -0.024 -0.115" gravcomp="1">
       <inertial pos="0 0 0.06175" mass="0.05" diaginertia="6.35510417e-05 6.35510417e-05 1e-06"/>
       <joint name="C_base" range="-0.174532925 0.261799388" class="base" axis="0.5 0.866025404 0"/>
       <geom class="visual" type="capsule" fromto="0 0 0 0 0 0.0977" size="0.006"/>
-      <body name="C_steer" pos="0 0 0.1235">
+      <body name="C_steer" pos="0 0 0.1235" gravcomp="1">
         <inertial pos="0 0 0" mass="0.01" diaginertia="1e-06 1e-06 1e-06"/>
         <joint name="C_pivot" range="-3.14159265 3.14159265" class="pivot" axis="-0.866025404 0.5 0"/>
-        <body name="C_roller">
+        <body name="C_roller" gravcomp="1">
           <inertial pos="0 0 0" mass="0.03" diaginertia="5.547e-06 5.547e-06 5.547e-06"/>
           <joint name="C_roller" class="roller" axis="0.5 0.866025404 0"/>
           <geom name="C_roller" class="roller" size="0.0215"/>
@@ -81,14 +81,14 @@
         </body>
       </body>
     </body>
-    <body name="D_finger" pos="0 0 -0.105">
+    <body name="D_finger" pos="0 0 -0.105" gravcomp="1">
       <inertial pos="0 0 0" mass="0.05" diaginertia="1e-5 1e-5 1e-5"/>
       <joint name="D_base" range="-0.02 0.02" class="palm" type="slide" axis="0 0 1"/>
       <geom class="visual" type="cylinder" fromto="0 0 -0.01 0 0 0.0142" size="0.012"/>
-      <body name="D_steer" pos="0 0 0.04">
+      <body name="D_steer" pos="0 0 0.04" gravcomp="1">
         <inertial pos="0 0 0" mass="0.01" diaginertia="1e-06 1e-06 1e-06"/>
         <joint name="D_pivot" range="-3.14159265 3.14159265" class="pivot" axis="0 0 1"/>
-        <body name="D_roller">
+        <body name="D_roller" gravcomp="1">
           <inertial pos="0 0 0" mass="0.03" diaginertia="5.547e-06 5.547e-06 5.547e-06"/>
           <joint name="D_roller" class="roller" axis="1 0 0"/>
           <geom name="D_roller" class="roller" size="0.0215"/>

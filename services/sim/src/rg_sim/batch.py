@@ -1,0 +1,204 @@
+"""Batch simulation without Zenoh, for data collection.
+
+An episode: reset to (object, pose, seed) - place the object, close the hand, settle - then
+call a control callback once per control period (100 Hz) for up to ``steps`` periods and
+record the joint positions and the object pose after each period.
+
+    from rg_sim.batch import EpisodeSpec, run_episodes
+    trajs = run_episodes(specs, MyPolicyFactory(), processes=2)
+
+``policy_factory(spec)`` makes one policy per episode (so it can be seeded by the spec); a
+policy is called as ``policy(obs)`` with an :class:`Observation` and returns the 12 joint
+targets (hand.JOINT_NAMES order), or ``None`` to end the episode. Both must be picklable
+(module-level classes) when ``processes > 1``: each worker process keeps one HandSim.
+
+The control callback closes the loop, so ``mujoco.rollout`` (open-loop controls) does not
+apply; the physics substeps run in one ``mj_step(nstep=...)`` call and episodes are spread
+over processes.
+"""
+
+from __future__ import annotations
+
+import multiprocessing as mp
+import time
+from collections.abc import Callable, Sequence
+from dataclasses import dataclass
+
+import numpy as np
+
+from rg_common import hand
+from rg_common.geometry import Pose
+
+from .mjcf import CONTROL_PERIOD_S, DEFAULT_TIMESTEP_S
+from .sim import GraspConfig, GraspResult, HandSim
+
+DEFAULT_EPISODE_STEPS = 600
+"""The authors' episode cap: 600 control steps (6 s)."""
+
+
+@dataclass(frozen=True)
+class EpisodeSpec:
+    object_name: str
+    pose: Pose
+    seed: int = 0
+    steps: int = DEFAULT_EPISODE_STEPS
+
+
+@dataclass(frozen=True)
+class Observation:
+    step: int
+    time_s: float
+    """Simulated time since the end of the reset."""
+    joint_positions: np.ndarray
+    joint_velocities: np.ndarray
+    targets: np.ndarray
+    object_pos_m: np.ndarray
+    object_quat_wxyz: np.ndarray
+    roller_forces_n: np.ndarray
+    """Normal force of each roller (A, B, C, D) on the object."""
+
+
+Policy = Callable[[Observation], "np.ndarray | None"]
+PolicyFactory = Callable[[EpisodeSpec], Policy]
+
+
+@dataclass
+class Trajectory:
+    spec: EpisodeSpec
+    grasp_ok: bool
+    grasp_reason: str
+    settled: Pose
+    joint_positions: np.ndarray
+    """(n + 1) x 12: after the reset, then after each control step."""
+    targets: np.ndarray
+    """n x 12: the targets applied at each control step."""
+    object_pos_m: np.ndarray
+    """(n + 1) x 3."""
+    object_quat_wxyz: np.ndarray
+    """(n + 1) x 4."""
+    final_roller_forces_n: np.ndarray
+    healthy: bool
+    timestep_s: float
+    wall_s: float
+
+    @property
+    def steps(self) -> int:
+        return len(self.targets)
+
+
+def run_episode(sim: HandSim, spec: EpisodeSpec, policy: Policy, grasp_config: GraspConfig | None = None) -> Trajectory:
+    t0 = time.perf_counter()
+    res: GraspResult = sim.reset(spec.object_name, spec.pose, spec.seed, grasp_config)
+    n = spec.steps
+    qs = np.empty((n + 1, hand.N_JOINTS))
+    tg = np.empty((n, hand.N_JOINTS))
+    ps = np.empty((n + 1, 3))
+    qq = np.empty((n + 1, 4))
+    d = sim.data
+    qs[0] = sim.joint_positions()
+    pose = sim.object_pose()
+    ps[0], qq[0] = pose.position, pose.quat
+    t_start = sim.time_s
+    k = 0
+    healthy = True
+    forces = sim.roller_contacts()
+    for k in range(n):
+        obs = Observation(k, sim.time_s - t_start, qs[k], sim.joint_velocities(), sim.targets(), ps[k], qq[k], forces)
+        target = policy(obs)
+        if target is None:
+            break
+        sim.set_targets(target)
+        tg[k] = sim.targets()
+        sim.step(sim.substeps)
+        qs[k + 1] = sim.joint_positions()
+        oq = d.qpos[sim._oq:sim._oq + 7]
+        ps[k + 1], qq[k + 1] = oq[:3], oq[3:] / np.linalg.norm(oq[3:])
+        forces = sim.roller_contacts()
+        if not (np.all(np.isfinite(d.qpos)) and np.all(np.isfinite(d.qvel))):
+            healthy = False
+            k += 1
+            break
+    else:
+        k = n
+    return Trajectory(spec, res.ok, res.reason, res.pose, qs[:k + 1].copy(), tg[:k].copy(), ps[:k + 1].copy(),
+                      qq[:k + 1].copy(), forces, healthy and sim.healthy(), sim.timestep_s, time.perf_counter() - t0)
+
+
+# ------------------------------------------------------------------ parallel
+_WORKER: dict = {}
+
+
+def _init_worker(timestep_s: float, control_period_s: float, policy_factory: PolicyFactory) -> None:
+    _WORKER["sim"] = HandSim("cube", timestep_s=timestep_s, control_period_s=control_period_s)
+    _WORKER["factory"] = policy_factory
+
+
+def _run_one(spec: EpisodeSpec) -> Trajectory:
+    return run_episode(_WORKER["sim"], spec, _WORKER["factory"](spec))
+
+
+def run_episodes(specs: Sequence[EpisodeSpec], policy_factory: PolicyFactory, processes: int = 1,
+                 timestep_s: float = DEFAULT_TIMESTEP_S, control_period_s: float = CONTROL_PERIOD_S,
+                 progress: Callable[[int, int], None] | None = None) -> list[Trajectory]:
+    """Run episodes (in order of ``specs``), in this process or spread over ``processes``."""
+    specs = list(specs)
+    out: list[Trajectory] = []
+    if processes <= 1:
+        _init_worker(timestep_s, control_period_s, policy_factory)
+        for i, s in enumerate(specs):
+            out.append(_run_one(s))
+            if progress:
+                progress(i + 1, len(specs))
+        return out
+    ctx = mp.get_context("spawn")
+    with ctx.Pool(processes, initializer=_init_worker, initargs=(timestep_s, control_period_s, policy_factory)) as pool:
+        for i, t in enumerate(pool.imap(_run_one, specs, chunksize=max(1, len(specs) // (8 * processes)))):
+            out.append(t)
+            if progress:
+                progress(i + 1, len(specs))
+    return out
+
+
+# ------------------------------------------------------------------ scripted policies
+@dataclass(frozen=True)
+class HoldPolicy:
+    """Keep the targets the reset left (the grasp's holding targets)."""
+
+    def __call__(self, obs: Observation) -> np.ndarray:
+        return obs.targets
+
+
+class ConstantRatePolicy:
+    """Open loop: constant velocities for the rollers and pivots, bases and palm held.
+
+    A deterministic stand-in for the controller: velocities are drawn once from the seed
+    (rollers uniform in +-roller_rad_s, pivots in +-pivot_rad_s); targets ramp by velocity *
+    control period per step (pivots clipped to their limits by the sim).
+    """
+
+    def __init__(self, seed: int, roller_rad_s: float = 3.0, pivot_rad_s: float = 1.0,
+                 control_period_s: float = CONTROL_PERIOD_S):
+        rng = np.random.default_rng(seed)
+        v = np.zeros(hand.N_JOINTS)
+        for f in hand.FINGERS:
+            v[hand.JOINT_INDEX[f"{f.name}_roller"]] = rng.uniform(-roller_rad_s, roller_rad_s)
+            v[hand.JOINT_INDEX[f"{f.name}_pivot"]] = rng.uniform(-pivot_rad_s, pivot_rad_s)
+        self.increment = v * control_period_s
+
+    def __call__(self, obs: Observation) -> np.ndarray:
+        return obs.targets + self.increment
+
+
+@dataclass(frozen=True)
+class ConstantRateFactory:
+    roller_rad_s: float = 3.0
+    pivot_rad_s: float = 1.0
+
+    def __call__(self, spec: EpisodeSpec) -> ConstantRatePolicy:
+        return ConstantRatePolicy(spec.seed, self.roller_rad_s, self.pivot_rad_s)
+
+
+@dataclass(frozen=True)
+class HoldFactory:
+    def __call__(self, spec: EpisodeSpec) -> HoldPolicy:
+        return HoldPolicy()
