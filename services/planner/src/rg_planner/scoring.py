@@ -21,7 +21,7 @@ passes through to it. Two sources:
     For tests, benchmarks and running the stack without a trained model. The service logs a
     warning at start and names it in every reply (``"scorer": "synthetic"``).
 
-Object clouds. Known objects are sampled once (seeded, ``n_points`` points, cached) with
+Object clouds. Known objects are sampled once (seed 0, cached) with
 ``cloud_for_object(name, n, seed)``: by default the simulator's surface sampler
 ``rg_sim.objects.sample_surface`` when ``rg_sim`` is importable, else :func:`box_cloud`, points
 on the surface of the object's bounding box from ``rg_common.objects`` (coarse: for the
@@ -30,8 +30,18 @@ use e.g. the authors' clouds.
 
 A request's own cloud (``PlanRequest.points``, 64..20000 points, already checked finite and
 within a metre by the codec) is checked here (:func:`check_cloud`: centroid near the origin,
-sensible extent) and resampled to the model's point count, seeded by the request's seed
-(:func:`resample`).
+sensible extent) and resampled, seeded by the request's seed (:func:`resample`).
+
+Point counts. A scorer that resamples clouds itself (it has a ``prepare`` method, as the
+learned ``LearnedScorer`` has: farthest-point sampling to its ``n_points``, cached by content)
+gets what its training saw: a known object's ``KNOWN_CLOUD_POINTS``-point sampler cloud
+(training's inference cloud is that cloud, farthest-point sampled), and a request cloud reduced
+to at most ``OVERSAMPLE`` x ``n_points`` points (which bounds the sampling cost). Any other
+scorer gets exactly its ``n_points`` (default 1024).
+
+Learned scorers are called under a per-model lock: ``LearnedScorer`` keeps an unsynchronised
+cloud cache, and the service's workers share one instance (torch already spreads one call over
+the cores).
 """
 
 from __future__ import annotations
@@ -64,6 +74,12 @@ POINT_COUNT_ATTRS = ("n_points", "num_points", "points_per_cloud")
 """Attributes a learned scorer may use to announce the point count it was trained on."""
 OBJECT_CLOUD_SEED = 0
 """Seed of the cached clouds of known objects (one fixed cloud per object)."""
+KNOWN_CLOUD_POINTS = 1024
+"""Known-object cloud handed to a self-resampling scorer: training's size (``sample_surface(name,
+1024, 0)``, then farthest-point sampled by the scorer)."""
+OVERSAMPLE = 4
+"""A self-resampling scorer gets request clouds of at most this many times its point count
+(farthest-point sampling 20000 points costs ~0.8 s here, 4 x 256 ~ 15 ms)."""
 CLOUD_CENTRE_TOLERANCE_M = 0.02
 """A request cloud's centroid must lie within this of its frame origin. Poses are those of the
 object frame, and the grasp frame's origin is the nominal centre of a grasped object, so a cloud
@@ -152,6 +168,25 @@ def resample(points: np.ndarray, n: int, seed: int) -> np.ndarray:
     return np.ascontiguousarray(points[idx], dtype=float)
 
 
+def resamples_itself(scorer: Any) -> bool:
+    return callable(getattr(scorer, "prepare", None))
+
+
+class SerializedScorer:
+    """``scorer.score`` under a lock (for scorers that are not thread-safe); same interface."""
+
+    def __init__(self, inner: Any):
+        self.inner = inner
+        self._lock = threading.Lock()
+
+    def score(self, cloud: Any, starts: np.ndarray, goals: np.ndarray) -> np.ndarray:
+        with self._lock:
+            return self.inner.score(cloud, starts, goals)
+
+    def __getattr__(self, name: str) -> Any:  # n_points, prepare, name, meta ...
+        return getattr(self.inner, name)
+
+
 def point_count(scorer: Any) -> int:
     for attr in POINT_COUNT_ATTRS:
         v = getattr(scorer, attr, None)
@@ -225,7 +260,7 @@ class ScorerProvider:
         models: dict[str, Scorer] = {}
         for name in wanted:
             try:
-                models[name] = registry.load_scorer(name)
+                models[name] = SerializedScorer(registry.load_scorer(name))
             except Exception as e:  # noqa: BLE001 - any load failure is a start-up error with a hint
                 raise ProviderError(f"cannot load model {name!r}: {type(e).__name__}: {e}; {hint}") from None
         default = model if model in models else None
@@ -247,6 +282,17 @@ class ScorerProvider:
 
     def n_points(self, model: str) -> int:
         return self._n_points if self._n_points is not None else point_count(self.models[model])
+
+    def known_cloud_points(self, model: str) -> int:
+        """Points of a known object's cloud for ``model`` (see the module docstring)."""
+        if resamples_itself(self.models[model]):
+            return max(KNOWN_CLOUD_POINTS, self.n_points(model))
+        return self.n_points(model)
+
+    def request_cloud_points(self, model: str, given: int) -> int:
+        if resamples_itself(self.models[model]):
+            return min(given, OVERSAMPLE * self.n_points(model))
+        return self.n_points(model)
 
     def model_for_object(self, name: str) -> str:
         if self.per_object and name in self.models:
@@ -271,14 +317,15 @@ class ScorerProvider:
         if name not in OBJECTS:
             raise MessageError(f"unknown object {name!r}; known: {', '.join(OBJECT_NAMES)}", "unknown_value")
         model = self.model_for_object(name)
-        return Scoring(self.models[model], self.object_cloud(name, self.n_points(model)), self.label(model))
+        return Scoring(self.models[model], self.object_cloud(name, self.known_cloud_points(model)), self.label(model))
 
     def for_points(self, points: np.ndarray, seed: int) -> Scoring:
         if self.default_model is None:
             raise MessageError("no model for point clouds: start the planner with the unified model", "no_model")
         check_cloud(points)
         model = self.default_model
-        return Scoring(self.models[model], resample(points, self.n_points(model), seed), self.label(model))
+        n = self.request_cloud_points(model, points.shape[0])
+        return Scoring(self.models[model], resample(points, n, seed), self.label(model))
 
     def for_request(self, req) -> Scoring:
         """``req``: a decoded PlanRequest (exactly one of ``object`` and ``points`` is set)."""
