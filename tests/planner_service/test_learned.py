@@ -10,17 +10,15 @@ import os
 import msgpack
 import numpy as np
 import pytest
+import torch
+from rg_common import codec, keys
+from rg_common.messages import PlanRequest
+from rg_planner.core import PlannerConfig
+from rg_planner.scoring import KNOWN_CLOUD_POINTS, OVERSAMPLE, ScorerProvider, SerializedScorer
 
-torch = pytest.importorskip("torch")
-
-from rg_common import codec, keys  # noqa: E402
-from rg_common.messages import PlanRequest  # noqa: E402
-from rg_planner.core import PlannerConfig  # noqa: E402
-from rg_planner.scoring import KNOWN_CLOUD_POINTS, OVERSAMPLE, ScorerProvider, SerializedScorer  # noqa: E402
-
-from tests.planner_service._support import IDENTITY, QUARTER_TURN_Z, ask, ellipsoid_cloud, wait_serving  # noqa: E402
-from tests.planner_service.test_scoring_and_handler import make_app  # noqa: E402
-from tests.zenoh_helpers import client, python_module, router, spawn, stop  # noqa: E402
+from tests.planner_service._support import IDENTITY, QUARTER_TURN_Z, ask, ellipsoid_cloud, wait_serving
+from tests.planner_service.test_scoring_and_handler import make_app
+from tests.zenoh_helpers import client, python_module, router, spawn, stop
 
 HAND = "learned-test"
 
