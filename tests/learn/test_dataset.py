@@ -32,7 +32,8 @@ def _table(obj: str, shard: int, n: int = 40, outcomes: bool = False) -> PairTab
     if outcomes:
         extra = dict(steps=rng.integers(1, 600, n), pos_error_m=rng.uniform(0, 0.01, n),
                      orientation_error=rng.uniform(0, 0.5, n), slipped=rng.integers(0, 2, n).astype(bool).astype(object),
-                     reason=np.array(["reached", "timeout"] * (n // 2), dtype=object))
+                     reason=np.array(["reached", "timeout"] * (n // 2), dtype=object),
+                     requested_start=s + 1e-3)
     return PairTable.build(obj, s, g, labels, seeds=rng.integers(0, 2**31, n), episode_ids=episode_ids(shard, n), **extra)
 
 
@@ -50,6 +51,7 @@ def test_round_trip_with_metadata(tmp_path):
         assert np.array_equal(getattr(t2, name), getattr(t, name)), name
     assert np.array_equal(t2.start, t.start) and np.array_equal(t2.goal, t.goal)
     assert np.allclose(t2.pos_error_m, t.pos_error_m) and list(t2.slipped) == list(t.slipped)
+    assert np.array_equal(t2.requested_start, t.requested_start)
     assert m2.object == "cube" and m2.generator_seed == 11 and m2.controller_version == "aim-roll 1"
     assert m2.physics == PHYSICS and m2.shard_index == 0 and m2.extra == {"note": "test"}
     assert m2.code_version.startswith("rg-planner") and m2.created_utc.endswith("+00:00")

@@ -26,6 +26,8 @@ pos_error_m         f64 (nullable)            final position error (optional)
 orientation_error   f64 (nullable)            final eq. 5 error (optional)
 slipped             bool (nullable)           the slip test fired (optional)
 reason              string (nullable)         why the episode ended (optional)
+requested_start     fixed_size_list<f64>[7]   the start the reset was asked for, when ``start``
+                    (nullable)                is the pose as settled (optional)
 ==================  ========================  ================================================
 
 File-level metadata: the Parquet schema metadata key ``rg_pairs`` holds a JSON object
@@ -84,9 +86,10 @@ SCHEMA = pa.schema(
         pa.field("orientation_error", pa.float64()),
         pa.field("slipped", pa.bool_()),
         pa.field("reason", pa.string()),
+        pa.field("requested_start", _POSE_TYPE),
     ]
 )
-OPTIONAL = ("steps", "pos_error_m", "orientation_error", "slipped", "reason")
+OPTIONAL = ("steps", "pos_error_m", "orientation_error", "slipped", "reason", "requested_start")
 
 
 class DatasetError(ValueError):
@@ -181,6 +184,7 @@ class PairTable:
     orientation_error: np.ndarray | None = None
     slipped: np.ndarray | None = None
     reason: np.ndarray | None = None
+    requested_start: np.ndarray | None = None
 
     def __post_init__(self) -> None:
         self.object = np.asarray(self.object, dtype=object)
@@ -191,6 +195,8 @@ class PairTable:
         self.episode_id = np.asarray(self.episode_id, dtype=np.int64)
         self.parent_episode = np.asarray(self.parent_episode, dtype=np.int64)
         self.source = np.asarray(self.source, dtype=object)
+        if self.requested_start is not None:
+            self.requested_start = np.asarray(self.requested_start, dtype=float).reshape(-1, POSE_DIM)
         n = self.start.shape[0]
         for name in ("object", "goal", "label", "seed", "episode_id", "parent_episode", "source"):
             if len(getattr(self, name)) != n:
@@ -254,7 +260,8 @@ class PairTable:
                     d[name] = None
                     continue
                 dtype = object if name in ("reason", "slipped") else float
-                vals = [np.full(k, None if dtype is object else np.nan, dtype=dtype) if v is None else v
+                shape = (lambda k: (k, POSE_DIM)) if name == "requested_start" else (lambda k: k)
+                vals = [np.full(shape(k), None if dtype is object else np.nan, dtype=dtype) if v is None else v
                         for v, k in zip(vals, n_rows)]
             d[name] = np.concatenate(vals)
         return PairTable(**d)
@@ -275,7 +282,13 @@ class PairTable:
             if f.name in cols:
                 continue
             v = getattr(self, f.name)
-            cols[f.name] = pa.nulls(n, f.type) if v is None else pa.array(_nullable(v), f.type)
+            if v is None:
+                cols[f.name] = pa.nulls(n, f.type)
+            elif f.name == "requested_start":
+                rows = [None if not np.all(np.isfinite(r)) else r.tolist() for r in v]
+                cols[f.name] = pa.array(rows, f.type)
+            else:
+                cols[f.name] = pa.array(_nullable(v), f.type)
         return pa.Table.from_pydict(cols, schema=SCHEMA)
 
     @staticmethod
@@ -303,6 +316,8 @@ class PairTable:
         for name in OPTIONAL:
             if name not in t.column_names or t.column(name).null_count == len(t):
                 d[name] = None
+            elif name == "requested_start":
+                d[name] = np.array([[np.nan] * POSE_DIM if r is None else r for r in t.column(name).to_pylist()], dtype=float)
             elif name in ("reason", "slipped"):
                 d[name] = np.asarray(t.column(name).to_pylist(), dtype=object)
             else:

@@ -34,7 +34,8 @@ point count and dominated by the 128 -> 256 layer; 256 points on a 68 mm object 
 finer than the 21.5 mm-radius rollers and the 5 mm success tolerance, and give a 4x speed-up on
 CPU. Clouds are resampled to ``n_points`` by farthest-point sampling (deterministic, starting at
 the point farthest from the centroid, so it does not depend on the order of the points); training
-uses the same sampler from random starts, so inference inputs are in the training distribution.
+uses the same sampler from random starts, plus plain random subsets (``cloud_bank``), so both an
+FPS cloud and a cloud a caller subsampled at random are inputs of the training distribution.
 """
 
 from __future__ import annotations
@@ -249,11 +250,20 @@ def farthest_point_sample(points: np.ndarray, n: int, start: int | None = None) 
     return pts[idx]
 
 
-def cloud_bank(points: np.ndarray, n: int, copies: int, rng: np.random.Generator) -> np.ndarray:
-    """``copies`` FPS subsets ``(copies, n, 3)`` from random start points (training inputs)."""
+def cloud_bank(points: np.ndarray, n: int, copies: int, rng: np.random.Generator, random_fraction: float = 0.5) -> np.ndarray:
+    """``copies`` training subsets ``(copies, n, 3)`` of one cloud: FPS from random start points
+    and, for ``random_fraction`` of them, plain random subsets (so the network also handles
+    clouds that a caller resampled at random, as the planner service does for request clouds)."""
     pts = np.asarray(points, dtype=float)
-    starts = rng.integers(0, pts.shape[0], size=copies)
-    return np.stack([farthest_point_sample(pts, n, int(s)) for s in starts])
+    m = pts.shape[0]
+    n_random = int(round(random_fraction * copies)) if m > n else 0
+    out = []
+    for i in range(copies):
+        if i < n_random:
+            out.append(pts[rng.choice(m, n, replace=False)])
+        else:
+            out.append(farthest_point_sample(pts, n, int(rng.integers(0, m))))
+    return np.stack(out)
 
 
 # ------------------------------------------------------------------------ model files
