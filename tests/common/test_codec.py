@@ -126,3 +126,24 @@ def test_stream_types_cover_log_keys():
     assert codec.stream_type_for("rg/rg3/event/sim/log") is m.LogEvent
     assert codec.stream_type_for("rg/rg3/state/rollers") is m.RollerState
     assert codec.stream_type_for("rg/rg3/state/unknown") is None
+
+
+def test_deeply_nested_json_is_malformed_not_a_crash():
+    with pytest.raises(MessageError) as e:
+        codec.decode(m.PlanRequest, b"{\"a\":" + b"[" * 100_000 + b"]" * 100_000 + b"}")
+    assert e.value.code == "malformed"
+
+
+def test_error_details_do_not_echo_huge_values():
+    wire = {"object": "x" * 5_000_000, "pose": IDENT_MAP}
+    with pytest.raises(MessageError) as e:
+        codec.decode(m.ResetRequest, msgpack.packb(wire))
+    assert e.value.code == "unknown_value"
+    assert len(str(e.value)) < 500
+
+
+def test_roller_state_target_is_optional_and_round_trips():
+    msg = m.RollerState(1.0, (0.0,) * 12, (0.0,) * 12, target=tuple(0.1 * i for i in range(12)))
+    back = codec.decode(m.RollerState, codec.encode(msg))
+    assert back.target == msg.target
+    assert codec.decode(m.RollerState, codec.encode(m.RollerState(1.0, (0.0,) * 12, (0.0,) * 12))).target is None

@@ -59,6 +59,8 @@ def loads(payload: bytes | bytearray | memoryview) -> object:
     if is_json(data):
         try:
             return json.loads(data)
+        except RecursionError:
+            raise MessageError("malformed JSON: nested too deeply", "malformed") from None
         except (ValueError, UnicodeDecodeError) as e:
             raise MessageError(f"malformed JSON: {e}", "malformed") from None
     try:

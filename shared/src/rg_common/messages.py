@@ -86,7 +86,7 @@ class _Reader:
         if not isinstance(v, str):
             raise MessageError(f"{self._path(key)}: expected a string, got {type(v).__name__}")
         if choices is not None and v not in choices:
-            raise MessageError(f"{self._path(key)}: unknown value {v!r}; known: {', '.join(choices)}", "unknown_value")
+            raise MessageError(f"{self._path(key)}: unknown value {_short(v)}; known: {', '.join(choices)}", "unknown_value")
         return v
 
     def vector(self, key: str, length: int | None = None, default: Any = ...) -> tuple[float, ...]:
@@ -108,6 +108,15 @@ class _Reader:
         if not isinstance(v, (list, tuple)):
             raise MessageError(f"{self._path(key)}: expected a list of poses")
         return tuple(pose_from_wire(p, f"{self._path(key)}[{i}]") for i, p in enumerate(v))
+
+
+DETAIL_VALUE_MAX_CHARS = 60
+"""Values quoted in error details are cut to this length (a 5 MB name makes no 5 MB reply)."""
+
+
+def _short(v: Any) -> str:
+    text = repr(v)
+    return text if len(text) <= DETAIL_VALUE_MAX_CHARS else text[:DETAIL_VALUE_MAX_CHARS] + f"... ({len(text)} chars)"
 
 
 def _number(v: Any, where: str, lo: float = -math.inf, hi: float = math.inf) -> float:
@@ -184,7 +193,7 @@ class Message:
         if r.has(SCHEMA_FIELD):
             v = r.data[SCHEMA_FIELD]
             if v != SCHEMA_VERSION:
-                raise MessageError(f"{cls.KIND}.{SCHEMA_FIELD}: version {v!r} not supported (this build speaks {SCHEMA_VERSION})", "bad_schema")
+                raise MessageError(f"{cls.KIND}.{SCHEMA_FIELD}: version {_short(v)} not supported (this build speaks {SCHEMA_VERSION})", "bad_schema")
         return cls._from_reader(r)
 
     @classmethod
@@ -195,10 +204,10 @@ class Message:
 def _joint_names(r: _Reader, key: str, exact: bool) -> tuple[str, ...]:
     names = r.string_list(key)
     if exact and names != hand.JOINT_NAMES:
-        raise MessageError(f"{r.where}.{key}: expected the 12 joint names {list(hand.JOINT_NAMES)}, got {list(names)}", "bad_shape")
+        raise MessageError(f"{r.where}.{key}: expected the 12 joint names {list(hand.JOINT_NAMES)}, got {_short(list(names))}", "bad_shape")
     unknown = [n for n in names if n not in hand.JOINT_INDEX]
     if unknown:
-        raise MessageError(f"{r.where}.{key}: unknown joint names {unknown}", "unknown_value")
+        raise MessageError(f"{r.where}.{key}: unknown joint names {_short(unknown)}", "unknown_value")
     if len(set(names)) != len(names) or not names:
         raise MessageError(f"{r.where}.{key}: names must be non-empty and unique", "bad_shape")
     return names

@@ -245,8 +245,11 @@ def wants_json(query: zenoh.Query, payload: bytes | None) -> bool:
     return bool(payload) and codec.is_json(payload)
 
 
+_REJECT_WARN = _RateLimitedWarning()
+
+
 def answer_query(query: zenoh.Query, key: str, request_cls: type[M], handler: Callable[[M], Message]) -> None:
-    """Decode, handle and reply to one query; never raises."""
+    """Decode, handle and reply to one query; never raises. Rejections are logged rate-limited."""
     payload = query.payload.to_bytes() if query.payload is not None else b""
     as_json = wants_json(query, payload)
     try:
@@ -257,7 +260,7 @@ def answer_query(query: zenoh.Query, key: str, request_cls: type[M], handler: Ca
         return
     except MessageError as e:
         err = ErrorReply.of(e)
-        log.warning("%s: rejected request: %s", key, e)
+        _REJECT_WARN(key, f"rejected request: {e}")
     except Exception as e:  # the service survives any handler bug
         log.exception("%s: handler failed", key)
         err = ErrorReply("internal_error", f"{type(e).__name__}: {e}")
