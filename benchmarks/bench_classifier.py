@@ -20,8 +20,12 @@ import time
 
 import numpy as np
 import torch
-
-from rg_planner.learn.model import LearnedScorer, ModelConfig, ReachabilityNet, parameter_count
+from rg_planner.learn.model import (
+    LearnedScorer,
+    ModelConfig,
+    ReachabilityNet,
+    parameter_count,
+)
 from rg_planner.learn.sampling import sample_pairs
 
 

@@ -32,7 +32,7 @@ def box_surface(size_m, spacing_m: float = 0.004) -> np.ndarray:
     along each axis on every face, so every rotation that maps the box onto itself maps the
     point set onto itself exactly."""
     h = np.asarray(size_m, dtype=float) / 2
-    n = [max(2, int(round(2 * hh / spacing_m))) for hh in h]
+    n = [max(2, round(2 * hh / spacing_m)) for hh in h]
     g = [grid(hh, k) for hh, k in zip(h, n)]
     faces = []
     for axis in range(3):
@@ -50,7 +50,7 @@ def open_cube_surface(size_m: float = 0.068, wall_m: float = 0.010, floor_z_m: f
     i = o - wall_m
     gx = grid(o, n)
     gz = grid(o, n)
-    gi = grid(i, max(2, int(round(n * i / o))))
+    gi = grid(i, max(2, round(n * i / o)))
     gzi = grid_in(floor_z_m, o, max(2, n // 2))
     pts = [
         _face(0, o, gx, gz), _face(0, -o, gx, gz), _face(1, o, gx, gz), _face(1, -o, gx, gz),  # outer walls

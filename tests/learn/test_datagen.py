@@ -6,7 +6,12 @@ import math
 
 import numpy as np
 import pytest
-from rg_planner.learn.datagen import REBALANCED_SHARD_OFFSET, DatagenConfig, Outcome, generate
+from rg_planner.learn.datagen import (
+    REBALANCED_SHARD_OFFSET,
+    DatagenConfig,
+    Outcome,
+    generate,
+)
 from rg_planner.learn.dataset import completed_shards, read_dataset
 from rg_planner.learn.quat import quat_angle_many
 from rg_planner.learn.train import split_by_group

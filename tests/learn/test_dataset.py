@@ -30,10 +30,11 @@ def _table(obj: str, shard: int, n: int = 40, outcomes: bool = False) -> PairTab
     labels = rng.integers(0, 2, n)
     extra = {}
     if outcomes:
-        extra = dict(steps=rng.integers(1, 600, n), pos_error_m=rng.uniform(0, 0.01, n),
-                     orientation_error=rng.uniform(0, 0.5, n), slipped=rng.integers(0, 2, n).astype(bool).astype(object),
-                     reason=np.array(["reached", "timeout"] * (n // 2), dtype=object),
-                     requested_start=s + 1e-3)
+        extra = {"steps": rng.integers(1, 600, n), "pos_error_m": rng.uniform(0, 0.01, n),
+                 "orientation_error": rng.uniform(0, 0.5, n),
+                 "slipped": rng.integers(0, 2, n).astype(bool).astype(object),
+                 "reason": np.array(["reached", "timeout"] * (n // 2), dtype=object),
+                 "requested_start": s + 1e-3}
     return PairTable.build(obj, s, g, labels, seeds=rng.integers(0, 2**31, n), episode_ids=episode_ids(shard, n), **extra)
 
 

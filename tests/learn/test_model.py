@@ -141,7 +141,7 @@ def test_model_file_round_trip(tmp_path):
     with torch.no_grad():
         assert torch.equal(loaded(_t(cloud), _t(s), _t(g)), model(_t(cloud), _t(s), _t(g)))
     (tmp_path / "bad.pt").write_bytes(b"nope")
-    with pytest.raises(Exception):
+    with pytest.raises(Exception):  # noqa: B017 - whatever torch.load raises for a non-zip file
         load_model(tmp_path / "bad.pt")
     torch.save({"format": "something else"}, tmp_path / "other.pt")
     with pytest.raises(ValueError):

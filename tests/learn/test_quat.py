@@ -3,7 +3,13 @@
 from __future__ import annotations
 
 import numpy as np
-from rg_common.geometry import quat_from_axis_angle, quat_mul, quat_to_matrix, quat_to_rotvec, random_quat
+from rg_common.geometry import (
+    quat_from_axis_angle,
+    quat_mul,
+    quat_to_matrix,
+    quat_to_rotvec,
+    random_quat,
+)
 from rg_planner.learn.quat import (
     canonical,
     quat_from_axis_angle_many,

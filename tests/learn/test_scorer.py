@@ -8,7 +8,12 @@ import torch
 from rg_common.geometry import Pose, quat_from_axis_angle
 from rg_planner.core import PlannerConfig, Scorer, plan
 from rg_planner.learn import registry
-from rg_planner.learn.model import LearnedScorer, ModelConfig, ReachabilityNet, save_model
+from rg_planner.learn.model import (
+    LearnedScorer,
+    ModelConfig,
+    ReachabilityNet,
+    save_model,
+)
 from rg_planner.learn.sampling import sample_pairs
 
 SMALL = ModelConfig(n_points=32, point_widths=(8, 16, 16), head_widths=(8,))

@@ -8,7 +8,13 @@ import numpy as np
 import pytest
 from rg_common.geometry import quat_from_axis_angle
 from rg_common.objects import OBJECTS
-from rg_planner.learn.quat import canonical, quat_mul_many, quat_to_matrix_many
+from rg_planner.learn.quat import (
+    canonical,
+    orientation_error_many,
+    quat_mul_many,
+    quat_to_matrix_many,
+)
+from rg_planner.learn.sampling import sample_pairs
 from rg_planner.learn.symmetry import (
     OPENING_AXIS,
     apply_to_points,
@@ -17,8 +23,6 @@ from rg_planner.learn.symmetry import (
     known_objects,
     symmetry_group,
 )
-from rg_planner.learn.sampling import sample_pairs
-from rg_planner.learn.quat import orientation_error_many
 
 from ._clouds import box_surface, chamfer_m, far_fraction, open_cube_surface
 
@@ -156,5 +160,5 @@ def test_augment_all_enumerates_every_copy():
     assert np.array_equal(row, np.repeat(np.arange(7), 4)) and np.array_equal(elem, np.tile(np.arange(4), 7))
     ident = elem == 0
     assert np.allclose(s2[ident], np.concatenate([s[:, :3], canonical(s[:, 3:])], axis=1))
-    s1, g1, _, _ = augment_all(s, g, "mug")
+    s1, _, _, _ = augment_all(s, g, "mug")
     assert s1.shape == (7, 7)

@@ -8,11 +8,24 @@ import math
 import numpy as np
 import pytest
 from rg_planner.learn import registry
-from rg_planner.learn.dataset import PairTable, ShardMeta, episode_ids, read_dataset, write_shard
+from rg_planner.learn.dataset import (
+    PairTable,
+    ShardMeta,
+    episode_ids,
+    read_dataset,
+    write_shard,
+)
 from rg_planner.learn.model import ModelConfig
 from rg_planner.learn.quat import quat_angle_many
 from rg_planner.learn.sampling import rebalance_pairs, sample_pairs, shard_rng
-from rg_planner.learn.train import TrainConfig, evaluate, main, roc_auc, split_by_group, train
+from rg_planner.learn.train import (
+    TrainConfig,
+    evaluate,
+    main,
+    roc_auc,
+    split_by_group,
+    train,
+)
 
 from ._clouds import box_surface
 
@@ -121,7 +134,7 @@ def test_resume_continues_and_refuses_other_settings(tmp_path):
     cloud = box_surface((0.080, 0.100, 0.060), 0.01)
     cfg = TrainConfig(epochs=1, batch_size=32, steps_per_epoch=3, cloud_samples=1, cloud_copies=2,
                       model=ModelConfig(n_points=16, point_widths=(8, 8, 8), head_widths=(8,)))
-    kw = dict(cloud_source=lambda o, k: cloud, checkpoint=tmp_path / "ck.pt", progress=False, log=lambda s: None)
+    kw = {"cloud_source": lambda o, k: cloud, "checkpoint": tmp_path / "ck.pt", "progress": False, "log": lambda s: None}
     first = train(ds, "rectangular", tmp_path / "m.pt", cfg, **kw)
     assert first["epochs_run"] == 1
     more = train(ds, "rectangular", tmp_path / "m.pt", TrainConfig(**{**cfg.__dict__, "epochs": 3}), resume=True, **kw)

@@ -34,9 +34,10 @@ import argparse
 import json
 import sys
 import time
-from dataclasses import asdict, dataclass
+from collections.abc import Callable, Sequence
+from dataclasses import asdict, dataclass, field
 from pathlib import Path
-from typing import Any, Callable, Sequence
+from typing import Any
 
 import numpy as np
 
@@ -153,7 +154,7 @@ def sim_physics() -> dict[str, Any]:
     try:
         from rg_sim.mjcf import CONTROL_PERIOD_S, DEFAULT_TIMESTEP_S
 
-        return {"timestep_s": DEFAULT_TIMESTEP_S, "substeps": int(round(CONTROL_PERIOD_S / DEFAULT_TIMESTEP_S)),
+        return {"timestep_s": DEFAULT_TIMESTEP_S, "substeps": round(CONTROL_PERIOD_S / DEFAULT_TIMESTEP_S),
                 "control_period_s": CONTROL_PERIOD_S, "engine": _mujoco_version()}
     except Exception as exc:  # noqa: BLE001
         return {"timestep_s": None, "substeps": None, "error": f"{type(exc).__name__}: {exc}"}
@@ -178,7 +179,7 @@ class DatagenConfig:
     seed: int = 0
     steps: int = DEFAULT_STEPS
     processes: int = 2
-    sampling: PairSamplingConfig = PairSamplingConfig()
+    sampling: PairSamplingConfig = field(default_factory=PairSamplingConfig)
     pos_noise_m: float = REBALANCE_POS_NOISE_M
     rot_noise_rad: float = REBALANCE_ROT_NOISE_RAD
 

@@ -47,10 +47,11 @@ import json
 import os
 import re
 import subprocess
+from collections.abc import Iterable
 from dataclasses import asdict, dataclass, field
-from datetime import datetime, timezone
+from datetime import UTC, datetime
 from pathlib import Path
-from typing import Any, Iterable
+from typing import Any
 
 import numpy as np
 import pyarrow as pa
@@ -113,8 +114,8 @@ def code_version() -> str:
                                capture_output=True, text=True, timeout=5, check=True).stdout.strip()
         if commit:
             v += f" git {commit}{'+dirty' if dirty else ''}"
-    except Exception:  # noqa: BLE001 - no git, not a checkout
-        pass
+    except Exception:  # noqa: BLE001 - no git, not a checkout: the version alone
+        return v
     return v
 
 
@@ -140,11 +141,11 @@ class ShardMeta:
             if key not in self.physics:
                 raise DatasetError(f"physics settings must include {key!r}, got {sorted(self.physics)}")
 
-    def stamped(self) -> "ShardMeta":
+    def stamped(self) -> ShardMeta:
         """A copy with ``created_utc`` (now) and ``code_version`` filled in where empty."""
         d = asdict(self)
         if not d["created_utc"]:
-            d["created_utc"] = datetime.now(timezone.utc).isoformat(timespec="seconds")
+            d["created_utc"] = datetime.now(UTC).isoformat(timespec="seconds")
         if not d["code_version"]:
             d["code_version"] = code_version()
         return ShardMeta(**d)
@@ -153,7 +154,7 @@ class ShardMeta:
         return json.dumps(asdict(self), sort_keys=True)
 
     @staticmethod
-    def from_json(text: str | bytes) -> "ShardMeta":
+    def from_json(text: str | bytes) -> ShardMeta:
         d = json.loads(text)
         if d.get("format") != FORMAT:
             raise DatasetError(f"not a {FORMAT} shard (format {d.get('format')!r})")
@@ -215,7 +216,7 @@ class PairTable:
 
     @staticmethod
     def build(object_name: str, starts, goals, labels, *, seeds=None, episode_ids=None, parent_episode=None,
-              source=SOURCE_SAMPLED, **optional) -> "PairTable":
+              source=SOURCE_SAMPLED, **optional) -> PairTable:
         """A one-object table; scalars broadcast (``source``), missing ids are 0..n-1."""
         starts = np.asarray(starts, dtype=float)
         n = starts.shape[0]
@@ -234,7 +235,7 @@ class PairTable:
     def __len__(self) -> int:
         return int(self.start.shape[0])
 
-    def select(self, index) -> "PairTable":
+    def select(self, index) -> PairTable:
         d = {}
         for name in self.__dataclass_fields__:
             v = getattr(self, name)
@@ -247,7 +248,7 @@ class PairTable:
         return np.array([f"{o}/{r}" for o, r in zip(self.object, root)], dtype=object)
 
     @staticmethod
-    def concat(tables: Iterable["PairTable"]) -> "PairTable":
+    def concat(tables: Iterable[PairTable]) -> PairTable:
         tables = list(tables)
         if not tables:
             return PairTable.build("none", np.zeros((0, POSE_DIM)), np.zeros((0, POSE_DIM)), np.zeros(0))
@@ -292,7 +293,7 @@ class PairTable:
         return pa.Table.from_pydict(cols, schema=SCHEMA)
 
     @staticmethod
-    def from_arrow(t: pa.Table) -> "PairTable":
+    def from_arrow(t: pa.Table) -> PairTable:
         missing = [f.name for f in SCHEMA if f.name not in t.column_names and f.name not in OPTIONAL]
         if missing:
             raise DatasetError(f"missing columns {missing}")
@@ -381,7 +382,7 @@ def read_shard(path: str | os.PathLike) -> tuple[PairTable, ShardMeta]:
     path = Path(path)
     try:
         t = pq.read_table(path)
-    except Exception as exc:  # noqa: BLE001 - any read failure is a bad shard
+    except Exception as exc:
         raise DatasetError(f"cannot read shard {path}: {exc}") from exc
     raw = (t.schema.metadata or {}).get(META_KEY)
     if raw is None:

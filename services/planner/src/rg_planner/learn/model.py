@@ -41,12 +41,14 @@ FPS cloud and a cloud a caller subsampled at random are inputs of the training d
 from __future__ import annotations
 
 import hashlib
+import itertools
 import math
 import os
 from collections import OrderedDict
+from collections.abc import Callable
 from dataclasses import asdict, dataclass, field
 from pathlib import Path
-from typing import Any, Callable
+from typing import Any
 
 import numpy as np
 import torch
@@ -85,7 +87,7 @@ class ModelConfig:
         object.__setattr__(self, "head_widths", tuple(int(w) for w in self.head_widths))
 
     @staticmethod
-    def paper() -> "ModelConfig":
+    def paper() -> ModelConfig:
         """The authors' network: 1024 points, mean pooling, no pose features."""
         return ModelConfig(n_points=1024, pooling="mean", pose_features=False)
 
@@ -96,7 +98,7 @@ class ModelConfig:
         return d
 
     @staticmethod
-    def from_dict(d: dict[str, Any]) -> "ModelConfig":
+    def from_dict(d: dict[str, Any]) -> ModelConfig:
         known = set(ModelConfig.__dataclass_fields__)
         return ModelConfig(**{k: (tuple(v) if isinstance(v, list) else v) for k, v in d.items() if k in known})
 
@@ -155,7 +157,7 @@ class ReachabilityNet(nn.Module):
         self.config = config or ModelConfig()
         cfg = self.config
         widths = (POINT_FEATURES,) + cfg.point_widths
-        self.point_layers = nn.ModuleList(nn.Linear(a, b) for a, b in zip(widths[:-1], widths[1:]))
+        self.point_layers = nn.ModuleList(nn.Linear(a, b) for a, b in itertools.pairwise(widths))
         self.point_norms = nn.ModuleList(nn.BatchNorm1d(w) for w in cfg.point_widths)
         pooled = sum(cfg.point_widths) * (2 if cfg.pooling == "meanmax" else 1)
         head_in = pooled + (POSE_FEATURES if cfg.pose_features else 0)
@@ -256,7 +258,7 @@ def cloud_bank(points: np.ndarray, n: int, copies: int, rng: np.random.Generator
     clouds that a caller resampled at random, as the planner service does for request clouds)."""
     pts = np.asarray(points, dtype=float)
     m = pts.shape[0]
-    n_random = int(round(random_fraction * copies)) if m > n else 0
+    n_random = round(random_fraction * copies) if m > n else 0
     out = []
     for i in range(copies):
         if i < n_random:
@@ -300,7 +302,9 @@ def load_model(path: str | os.PathLike, device: str | torch.device = "cpu") -> t
 def _default_cloud_provider(name: str) -> np.ndarray:
     """Point cloud of a known object by name, from the simulator's seeded surface sampler."""
     try:
-        from rg_sim.objects import sample_surface  # optional: the planner does not depend on rg_sim
+        from rg_sim.objects import (
+            sample_surface,  # optional: the planner does not depend on rg_sim
+        )
     except ImportError as exc:
         raise LookupError(f"no point cloud for {name!r}: rg_sim is not installed; pass an (M, 3) array") from exc
     return sample_surface(name, 1024, 0)

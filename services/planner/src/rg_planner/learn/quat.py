@@ -10,7 +10,13 @@ from __future__ import annotations
 
 import numpy as np
 
-from rg_planner.core.metric import POS, POSE_DIM, QUAT, orientation_error_many, quat_angle_many
+from rg_planner.core.metric import (
+    POS,
+    POSE_DIM,
+    QUAT,
+    orientation_error_many,
+    quat_angle_many,
+)
 
 __all__ = [
     "POS",

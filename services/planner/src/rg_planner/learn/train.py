@@ -35,17 +35,25 @@ import json
 import math
 import sys
 import time
+from collections.abc import Callable
 from dataclasses import asdict, dataclass, field
-from datetime import datetime, timezone
+from datetime import UTC, datetime
 from pathlib import Path
-from typing import Any, Callable
+from typing import Any
 
 import numpy as np
 import torch
 from torch import nn
 
 from rg_planner.learn.dataset import Dataset, PairTable, code_version, read_dataset
-from rg_planner.learn.model import ModelConfig, ReachabilityNet, cloud_bank, farthest_point_sample, parameter_count, save_model
+from rg_planner.learn.model import (
+    ModelConfig,
+    ReachabilityNet,
+    cloud_bank,
+    farthest_point_sample,
+    parameter_count,
+    save_model,
+)
 from rg_planner.learn.symmetry import TRAINING_EXCLUDED, augment_pair, symmetry_group
 
 UNIFIED = "unified"
@@ -64,7 +72,7 @@ def split_by_group(groups: np.ndarray, val_fraction: float, seed: int) -> tuple[
     uniq, inverse = np.unique(groups.astype(str), return_inverse=True)
     rng = np.random.default_rng(seed)
     order = rng.permutation(len(uniq))
-    n_val = int(round(val_fraction * len(uniq)))
+    n_val = round(val_fraction * len(uniq))
     if len(uniq) >= 2:
         n_val = min(max(n_val, 1), len(uniq) - 1)
     is_val_group = np.zeros(len(uniq), dtype=bool)
@@ -120,7 +128,7 @@ def evaluate(labels: np.ndarray, probs: np.ndarray, objects: np.ndarray | None =
     and the same per object when there are several."""
     labels = np.asarray(labels)
     probs = np.asarray(probs)
-    m: dict[str, Any] = {"n": int(len(labels)), "positives": int(np.sum(labels)), "auc": roc_auc(labels, probs)}
+    m: dict[str, Any] = {"n": len(labels), "positives": int(np.sum(labels)), "auc": roc_auc(labels, probs)}
     m.update(binary_metrics(labels, probs, 0.5))
     at = binary_metrics(labels, probs, PLANNER_THRESHOLD)
     m.update({f"{k}@{PLANNER_THRESHOLD}": at[k] for k in ("accuracy", "precision", "recall")})
@@ -292,10 +300,10 @@ def _data_summary(ds: Dataset, table: PairTable, train_rows: np.ndarray, val_row
         "shards": len(ds.paths),
         "rows": len(table),
         "positives": int(table.label.sum()),
-        "train_rows": int(len(train_rows)),
-        "val_rows": int(len(val_rows)),
-        "train_groups": int(len(set(groups[train_rows].tolist()))),
-        "val_groups": int(len(set(groups[val_rows].tolist()))),
+        "train_rows": len(train_rows),
+        "val_rows": len(val_rows),
+        "train_groups": len(set(groups[train_rows].tolist())),
+        "val_groups": len(set(groups[val_rows].tolist())),
         "by_object": counts(table.object),
         "by_source": counts(table.source),
         "controller_versions": sorted({m.controller_version for m in ds.metas}),
@@ -379,7 +387,7 @@ def train(
             "name": out.stem,
             "target": target,
             "objects": objects,
-            "created_utc": datetime.now(timezone.utc).isoformat(timespec="seconds"),
+            "created_utc": datetime.now(UTC).isoformat(timespec="seconds"),
             "code_version": code_version(),
             "torch": torch.__version__,
             "device": str(dev),
