@@ -45,3 +45,37 @@ class AimAndRollPolicy:
         if info.termination.done:
             return None
         return targets
+
+
+@dataclass
+class WaypointPolicy:
+    """Drive through ``waypoints`` in turn (the planner's path without its start), each with
+    a fresh aim-and-roll episode of ``config.max_steps`` steps, as the controller service does.
+
+    ``termination`` is REACHED once the last waypoint is reached, else the first failure;
+    ``reached_waypoints`` counts the waypoints reached.
+    """
+
+    waypoints: tuple[Pose, ...]
+    config: ControllerConfig = ControllerConfig()
+    use_contact_forces: bool = True
+    reached_waypoints: int = 0
+    total_steps: int = 0
+    termination: Termination = Termination.RUNNING
+    _current: AimAndRollPolicy | None = None
+
+    def __call__(self, obs) -> np.ndarray | None:
+        while self.reached_waypoints < len(self.waypoints):
+            if self._current is None:
+                self._current = AimAndRollPolicy(self.waypoints[self.reached_waypoints], self.config, self.use_contact_forces)
+            targets = self._current(obs)
+            if targets is not None:
+                self.total_steps += 1
+                return targets
+            if not self._current.termination.success:
+                self.termination = self._current.termination
+                return None
+            self.reached_waypoints += 1
+            self._current = None
+        self.termination = Termination.REACHED
+        return None
