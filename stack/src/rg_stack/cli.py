@@ -2,6 +2,7 @@
 
 Subcommands:
   demo    the main job: one manipulation in the simulated stack, summary, recording
+  eval    the paper's ablation in simulation (conditions 1-3, objects A-E)
   up      start the local stack (router, recorder, services) until Ctrl-C / SIGTERM
   keys    print the key-expressions of a hand
   manipulate / plan / reset   clients of srv/manipulate, srv/plan, srv/sim/reset
@@ -18,7 +19,7 @@ from rg_common import keys
 from rg_common.runtime import configure_logging, install_stop_signals
 from rg_common.zconfig import DEFAULT_ROUTER_ENDPOINT
 
-from . import clients, demo
+from . import clients, demo, evaluate
 from .launcher import BACKEND_SERVICES, SERVICE_MODULES, ProcessExited, Stack, plan_stack
 
 log = logging.getLogger("rg")
@@ -86,6 +87,7 @@ def build_parser() -> argparse.ArgumentParser:
     k.add_argument("--hand", default=keys.DEFAULT_HAND)
     k.set_defaults(func=cmd_keys)
     demo.register(sub)
+    evaluate.register(sub)
     clients.register(sub)
     return p
 
