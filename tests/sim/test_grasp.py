@@ -120,6 +120,7 @@ def test_rolling_one_pair_turns_the_cube_as_rolling_kinematics_predicts(sim):
     rot = quat_to_rotvec(quat_mul(sim.object_pose().quat, quat_conj(pose0.quat)))
     predicted = rate * roll_s * u
     angle = np.linalg.norm(rot)
+    print(f"rolling: turned {math.degrees(angle):.2f} deg about {np.round(rot / angle, 3)}, predicted {math.degrees(np.linalg.norm(predicted)):.2f} deg about {np.round(predicted / np.linalg.norm(predicted), 3)}")
     assert angle > math.radians(5)
     cos_axis = float(np.dot(rot, predicted) / (angle * np.linalg.norm(predicted)))
     assert cos_axis > math.cos(math.radians(10)), f"turned about {rot / angle}, expected {u * np.sign(rate)}"

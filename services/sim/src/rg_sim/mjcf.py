@@ -43,7 +43,7 @@ HAND_FILE = "hand.xml"
 SCENE_FILE = "scene.xml"
 DEFAULT_SCENE_OBJECT = "cube"
 
-DEFAULT_TIMESTEP_S = 0.001
+DEFAULT_TIMESTEP_S = 0.0002
 """Physics step, chosen by ``python -m rg_sim.timestep_study`` (see model/README.md)."""
 CONTROL_PERIOD_S = 0.01
 """The controller's rate (100 Hz), as on the real hand and in the authors' simulation."""
