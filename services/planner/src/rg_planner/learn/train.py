@@ -365,7 +365,7 @@ def train(
     state: dict[str, Any] = {"epoch": 0, "best_auc": -math.inf, "best_epoch": None, "since_best": 0,
                              "history": [], "elapsed_s": 0.0, "best_metrics": None}
     if resume and checkpoint.is_file():
-        ck = torch.load(checkpoint, map_location=dev, weights_only=False)
+        ck = torch.load(checkpoint, map_location=dev, weights_only=True)
         if ck["fingerprint"] != fingerprint:
             raise ValueError(f"{checkpoint} was made with other settings or data; remove it or drop --resume")
         model.load_state_dict(ck["model"])
