@@ -2,7 +2,8 @@
 
     uv run python benchmarks/bench_sim.py [--episodes 20] [--processes 1,2] [--timestep 0.001]
 
-* steps/s: a grasped cube held still, ``mj_step`` in chunks of one control period (contacts active).
+* steps/s: a grasped cube held still, ``mj_step`` in chunks of one control period (contacts active)
+  and one step per call.
 * episodes/s: the batch API (rg_sim.batch.run_episodes), one episode = reset (place, grasp,
   0.55 s settle) + 600 control steps (6 s) of the open-loop constant-rate policy.
 * real-time factor: simulated seconds per wall second of the service's loop body (step one
@@ -80,7 +81,7 @@ def main() -> int:
     args = ap.parse_args()
     print(f"machine: {platform.processor() or platform.machine()}, mujoco {mujoco.__version__}, timestep {args.timestep * 1e3:g} ms")
     chunked, single = bench_steps(args.timestep)
-    print(f"physics steps/s (grasped cube): {chunked:,.0f} in 10-step chunks, {single:,.0f} one step per call")
+    print(f"physics steps/s (grasped cube): {chunked:,.0f} in control-period chunks, {single:,.0f} one step per call")
     for p in (int(x) for x in args.processes.split(",")):
         eps, ctl = bench_episodes(args.episodes, p, args.timestep)
         print(f"batch API, {p} process(es): {eps:.2f} episodes/s (600 control steps each), {ctl:,.0f} control steps/s, "

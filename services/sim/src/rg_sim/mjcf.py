@@ -55,9 +55,9 @@ CONDIM = 4
 """Sliding + torsional friction: silicone rollers resist spinning about the contact normal; condim 6
 would also resist rolling, the very motion the rollers make."""
 SOLREF = (0.004, 1.0)
-"""Contact time constant 4 ms, critically damped. The authors' 1 ms is below MuJoCo's
-2-timestep floor for every step we compared (MuJoCo would silently clamp it), so we take a
-value valid for all of them: the contact is then the same whatever the step."""
+"""Contact time constant 4 ms, critically damped. MuJoCo silently clamps time constants below
+two steps, so the authors' 1 ms would mean different contacts at steps above 0.5 ms; 4 ms is
+valid for every step compared (<= 2 ms), so the contact model is the same whatever the step."""
 SOLIMP = (0.95, 0.95, 0.01)
 IMPRATIO = 100.0
 """Friction-to-normal impedance ratio (elliptic cones). MuJoCo's soft friction lets a held object
