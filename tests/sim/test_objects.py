@@ -73,3 +73,23 @@ def test_chamfer_of_identical_clouds_is_zero_and_symmetric():
     b = ob.sample_surface("mug", 300, 0)
     assert chamfer_m(a, a) == 0.0
     assert chamfer_m(a, b) == pytest.approx(chamfer_m(b, a))
+
+
+def test_chamfer_against_the_authors_clouds():
+    """The handouts' clouds (../shared beside the checkout, or $RG_AUTHORS_CLOUDS)."""
+    from rg_sim.chamfer import compare, default_data_dir
+
+    rows = compare(default_data_dir(), seed=0)
+    assert {(r["split"], r["object"]) for r in rows} >= {("train", n) for n in ("cube", "cube_w_opening", "mug", "rectangular", "rectangular2")}
+    for r in rows:
+        # within a millimetre of what sampling alone gives (1.5 mm for the noisier test clouds)
+        assert r["chamfer_mm"] < r["sampling_floor_mm"] + (1.0 if r["split"] == "train" else 1.5), r
+        if r["split"] == "train":
+            assert abs(r["their_bbox_centre_mm"][0]) < 0.1  # their frame is centred in x like ours
+
+
+def test_chamfer_command_fails_clearly_without_data(tmp_path, capsys):
+    from rg_sim.chamfer import main
+
+    assert main(["--data", str(tmp_path / "missing")]) == 2
+    assert "not found" in capsys.readouterr().err

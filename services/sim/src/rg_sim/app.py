@@ -72,7 +72,6 @@ class SimService:
         self._mono = monotonic
         self.sim = HandSim(cfg.object_name, timestep_s=cfg.timestep_s)
         self.lock = threading.Lock()
-        self.epoch_s = wall_clock()
         self.clock_s = 0.0
         self._commands: collections.deque[JointCommand] = collections.deque(maxlen=COMMAND_QUEUE_MAX)
         self.chunk_steps = max(1, int(round(1.0 / (cfg.state_rate_hz * cfg.timestep_s))))
@@ -80,6 +79,8 @@ class SimService:
         self.last_reset = self.sim.reset(cfg.object_name, Pose.identity(), cfg.seed)
         if not self.last_reset.ok:
             log.warning("initial grasp of %s failed: %s", cfg.object_name, self.last_reset.reason)
+        self.epoch_s = wall_clock()
+        """Wall-clock time of service clock 0 (taken once the initial grasp has settled)."""
 
     # ------------------------------------------------------------ inputs
     def on_command(self, msg: JointCommand, _key: str = "") -> None:
