@@ -1,1 +1,0 @@
-"""Shared helpers of the sim tests."""
