@@ -81,6 +81,47 @@ def outcome(t: Trajectory) -> Outcome:
     return Outcome(cls, tuple(float(x) for x in p), tuple(float(x) for x in q))  # type: ignore[arg-type]
 
 
+CONTROLLER_EPISODE_STEPS = 600
+CONTROLLER_MAX_ROT_RAD = math.radians(90)
+CONTROLLER_MAX_SHIFT_M = 0.01
+
+
+def controller_setup(specs: list[EpisodeSpec], seed: int):
+    """``--policy controller``: the aim-and-roll controller (rg_controller, imported only here)
+    toward a seeded goal per episode - a rotation of up to 90 degrees and a shift of up to
+    1 cm from the start - for up to 600 control steps; the outcome class is the controller's
+    own termination (reached / dropped / stuck / timeout)."""
+    from rg_controller.baseline import GoalTable
+
+    from rg_common.geometry import quat_mul, random_quat
+
+    rng = np.random.default_rng([seed, 1])
+    goals = {}
+    for s in specs:
+        axis = random_quat(rng)[1:]
+        dq = quat_from_axis_angle(axis, rng.uniform(0, CONTROLLER_MAX_ROT_RAD))
+        shift = rng.uniform(-CONTROLLER_MAX_SHIFT_M, CONTROLLER_MAX_SHIFT_M, 3)
+        goals[s.seed] = Pose.of(np.clip(s.pose.position + shift, -np.asarray(hand.WORKSPACE_HALF_EXTENT_M),
+                                        np.asarray(hand.WORKSPACE_HALF_EXTENT_M)), quat_mul(dq, s.pose.quat))
+    specs = [EpisodeSpec(s.object_name, s.pose, s.seed, CONTROLLER_EPISODE_STEPS + 1) for s in specs]
+    return specs, GoalTable(goals), goals
+
+
+def controller_outcome(t: Trajectory, goal: Pose) -> Outcome:
+    from rg_controller.core import ControllerConfig, classify_sequence
+
+    p, q = t.object_pos_m[-1], t.object_quat_wxyz[-1]
+    if not t.grasp_ok:
+        cls = "grasp_failed"
+    elif not t.healthy:
+        cls = "unstable"
+    else:
+        poses = [Pose.of(a, b) for a, b in zip(t.object_pos_m, t.object_quat_wxyz)]
+        status, _ = classify_sequence(ControllerConfig(), poses, goal)
+        cls = "timeout" if status.value == "running" else status.value
+    return Outcome(cls, tuple(float(x) for x in p), tuple(float(x) for x in q))  # type: ignore[arg-type]
+
+
 def _label(dt: float) -> str:
     return "floor (0.2 ms)" if dt == FLOOR else f"{1e3 * dt:g} ms"
 
@@ -92,6 +133,9 @@ def main(argv: list[str] | None = None) -> int:
     ap.add_argument("--processes", type=int, default=2)
     ap.add_argument("--seed", type=int, default=0)
     ap.add_argument("--json", default=None, help="write the per-episode outcomes here")
+    ap.add_argument("--policy", choices=("scripted", "controller"), default="scripted",
+                    help="scripted: constant roller/pivot rates (sim only); controller: the aim-and-roll controller "
+                         "toward a goal, outcome = its termination class (default: %(default)s)")
     args = ap.parse_args(argv)
     steps = [float(x) * 1e-3 for x in args.steps_ms.split(",")]
     if REFERENCE_STEP_S not in steps:
@@ -99,6 +143,13 @@ def main(argv: list[str] | None = None) -> int:
     specs = episode_specs(args.episodes, args.seed)
     shifted = [EpisodeSpec(s.object_name, Pose.of(s.pose.position + FLOOR_SHIFT_M, s.pose.quat), s.seed, s.steps) for s in specs]
     factory = ConstantRateFactory(ROLLER_RATE_RAD_S, PIVOT_RATE_RAD_S)
+    classify = outcome
+    if args.policy == "controller":
+        specs, factory, goals = controller_setup(specs, args.seed)
+        shifted = [EpisodeSpec(s.object_name, Pose.of(s.pose.position + FLOOR_SHIFT_M, s.pose.quat), s.seed, s.steps) for s in specs]
+
+        def classify(t: Trajectory) -> Outcome:
+            return controller_outcome(t, goals[t.spec.seed])
     results: dict[float, list[Outcome]] = {}
     walls = {}
     for dt in [*steps, FLOOR]:
@@ -106,7 +157,7 @@ def main(argv: list[str] | None = None) -> int:
         trajs = run_episodes(shifted if dt == FLOOR else specs, factory, processes=args.processes,
                              timestep_s=REFERENCE_STEP_S if dt == FLOOR else dt)
         walls[dt] = time.perf_counter() - t0
-        results[dt] = [outcome(t) for t in trajs]
+        results[dt] = [classify(t) for t in trajs]
         counts: dict[str, int] = {}
         for o in results[dt]:
             k = o.cls.split(":")[0]
