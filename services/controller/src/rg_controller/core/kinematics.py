@@ -55,16 +55,36 @@ def split_joints(joints: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray
     return q[BASE_IDX], q[PIVOT_IDX], q[ROLLER_IDX]
 
 
-def roller_axes(base: np.ndarray, pivot: np.ndarray) -> np.ndarray:
-    """(4, 3) roller spin axes for given base and pivot positions (hand.roller_axis)."""
-    return np.array([hand.roller_axis(f, float(b), float(p)) for f, b, p in zip(hand.FINGERS, base, pivot)])
+_Z = np.array([0.0, 0.0, 1.0])
+_NORMAL = np.array([f.inward_normal for f in hand.FINGERS], dtype=float)
+_PIVOT_REF = np.where(IS_PALM[:, None], np.array([1.0, 0.0, 0.0]), BASE_AXIS)
+"""Roller axis at pivot 0: z1 for the revolute fingers, +x for the palm (hand.roller_axis)."""
+
+
+def finger_frames(base: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """(4, 3) roller centres, pivot axes z2 and finger directions d: ``hand.finger_frames`` for
+    all fingers at once (the tests check they agree)."""
+    b = np.asarray(base, dtype=float)[:, None]
+    c, s = np.cos(b), np.sin(b)
+    z2 = np.where(IS_PALM[:, None], _Z, _NORMAL * c + _Z * s)
+    d = np.where(IS_PALM[:, None], _Z, _Z * c - _NORMAL * s)
+    palm_centre = np.array([0.0, 0.0, hand.PALM_ROLLER_Z_AT_ZERO_M]) + _Z * b
+    centre = np.where(IS_PALM[:, None], palm_centre, BASE_POS_M + hand.FINGER_LENGTH_M * d)
+    return centre, z2, d
+
+
+def roller_axes(base: np.ndarray, pivot: np.ndarray, z2: np.ndarray | None = None) -> np.ndarray:
+    """(4, 3) roller spin axes for given base and pivot positions (``hand.roller_axis``)."""
+    if z2 is None:
+        z2 = finger_frames(base)[1]
+    phi = np.asarray(pivot, dtype=float)[:, None]
+    return _PIVOT_REF * np.cos(phi) + cross(z2, _PIVOT_REF) * np.sin(phi)
 
 
 def forward_kinematics(joints: np.ndarray) -> FingerKinematics:
     """Roller centres, pivot, base and roller axes of all fingers from the 12 joint positions."""
     base, pivot, roller = split_joints(joints)
-    frames = [hand.finger_frames(f, float(b)) for f, b in zip(hand.FINGERS, base)]
-    centre, z2, d = (np.array(x) for x in zip(*frames))
+    centre, z2, d = finger_frames(base)
     return FingerKinematics(
         base=base,
         pivot=pivot,
@@ -73,9 +93,9 @@ def forward_kinematics(joints: np.ndarray) -> FingerKinematics:
         pivot_axis=z2,
         direction=d,
         base_axis=BASE_AXIS.copy(),
-        roller_axis=roller_axes(base, pivot),
-        pivot_zero_axis=roller_axes(base, np.zeros(N_FINGERS)),
-        pivot_quarter_axis=roller_axes(base, np.full(N_FINGERS, 0.5 * math.pi)),
+        roller_axis=roller_axes(base, pivot, z2),
+        pivot_zero_axis=_PIVOT_REF.copy(),
+        pivot_quarter_axis=cross(z2, _PIVOT_REF),
     )
 
 
