@@ -22,6 +22,21 @@ Choices where the authors' description is ambiguous (see also each module's docs
   on the tracked pose (its offset and radius taken at the first exact fit). With four rollers
   the fitted sphere always passes through all of them, so the fit alone cannot single out a
   finger. Shape-sensitive for elongated objects: pass flags there, or raise the margin.
+
+Additions to the authors' controller (ours; each documented in config.py and where it acts),
+found on the acceptance cases in the MuJoCo simulation (cube at the workspace centre,
+90-degree turns and 1 cm translations, commands up to 90 % of a period late):
+
+* Pivot turning radius (``pivot_turn_radius_m``) and drag-aware tie-break
+  (``pivot_tie_band_rad``): turning a pivot drags the object, since the contact is off the
+  pivot axis (20-32 deg on the flat faces fingers B and C touch; ``aim_roll`` docstring).
+* Squeeze floor (``squeeze_leak_per_step``): accumulated base targets no longer drain one
+  finger's squeeze below the grasp's (it may still grow).
+* Final-approach gain schedule (``approach_gain_boost`` and the two floors): no exponential
+  crawl over the last stretch to the tolerance.
+* Stuck test: a recovery clause (``stuck_trend_steps``) and a 150-step window.
+Rotation stays about the sphere centre (the authors' choice; rotating about the tracked origin
+made no difference on the acceptance cases or the random pairs).
 """
 
 from .aim_roll import (

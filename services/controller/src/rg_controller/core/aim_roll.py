@@ -4,16 +4,34 @@ Per finger, with roller centre p_r, roller radius r and object-centre estimate p
 
 * contact normal n_c = normalize(p_hat - p_r), contact point p_c = p_r + r n_c;
 * desired contact velocity v_c = dp + dtheta x (p_c - p_hat) (per control step), with
-  dp = k_v e_p normalize(p_goal - p) and dtheta = k_w e_q w_hat;
+  dp = k_v e_p' normalize(p_goal - p) and dtheta = k_w e_q' w_hat, where e' is the error
+  under the final-approach schedule (:func:`approach_error`; e' = e, the authors' law, for
+  errors above the approach floor);
 * split v_c = alpha u_b + beta u_r (non-orthogonal projection, eq. 2), u_b the direction the
   base joint moves the contact point (revolute: z1 x (p_c - p_b); palm: +z) and
   u_r = normalize((u_b x v_c) x n_c) (eq. 4), the rolling direction in the contact plane;
 * aim: roller axis a = normalize(z2 x v_r); pivot target = signed angle of a about z2 from the
-  zero-pivot axis, the equivalent (a or -a) nearest the current pivot;
+  zero-pivot axis, the equivalent (a or -a) nearest the current pivot; near the 90-degree tie
+  the turning sense whose pivot drag helps v_c (:func:`pivot_drag`); the pivot turns at most
+  |v_r| / pivot_turn_radius_m per step (:func:`pivot_rate_limit`);
 * roll: least-squares roller increment w.v_r / |w|^2 with w = a x (p_c - p_r) the contact
   point's velocity per unit roller rate: |v_r| / r_eff with the sign that moves the contact
   along v_r when the axis is aligned; base increment alpha / |z1 x (p_c - p_b)| (palm:
   alpha, metres of slide).
+
+Pivot drag. The pivot turns the (spherical) roller about z2, which passes through the roller
+centre but not through the contact unless the contact normal is z2: the roller's material
+contact point then moves by dphi * z2 x (p_c - p_r) (:func:`pivot_drag`), i.e. by
+r sin(delta) per radian with delta the angle between z2 and the contact normal, and the
+object, held by friction, follows. The paper neglects it ("the contact locations ... are very
+close to the axes of the pivot joints"), but on flat faces it is large: in the simulation
+fingers B and C touch the x faces of the cube, the box and the mug 20-32 deg off z2 (the
+sphere model says 1-10 deg), so a 90-degree swing drags the object by 7-11 mm and tilts it, and the swing
+itself is driven by the resulting error (a 1 cm +y translation of the cube was first carried
+away from the goal and tilted by 20-50 deg, while its pivots B and C ran on to ~140 deg).
+Because the model's delta is that far off, compensating the modelled drag does not help
+(tried); what does is to not turn more than the rolling needs (the turning radius limit), and
+to pick the helpful sense where the choice is a toss-up.
 """
 
 from __future__ import annotations
@@ -22,10 +40,11 @@ import math
 
 import numpy as np
 
+from rg_common import hand
 from rg_common.geometry import Pose, orientation_error, quat_conj, quat_mul, quat_to_rotvec
 
 from .config import ControllerConfig
-from .kinematics import FingerKinematics, base_motion
+from .kinematics import PIVOT_IDX, FingerKinematics, base_motion
 from .vec import EPS, cross, dot, regularised_ratio, safe_normalize
 
 
@@ -50,9 +69,22 @@ def desired_object_motion(config: ControllerConfig, pose: Pose, goal: Pose) -> t
     axis, angle = safe_normalize(quat_to_rotvec(quat_mul(goal.quat, quat_conj(pose.quat))))
     if angle < EPS:
         axis = np.zeros(3)
-    dp = config.pos_gain_per_step * float(e_p) * direction
-    dtheta = config.rot_gain_per_step * e_q * axis
+    dp = config.pos_gain_per_step * approach_error(float(e_p), config.approach_gain_boost, config.pos_approach_floor_m) * direction
+    dtheta = config.rot_gain_per_step * approach_error(e_q, config.approach_gain_boost, config.rot_approach_floor) * axis
     return dp, dtheta, float(e_p), e_q
+
+
+def approach_error(e: float, boost: float, floor: float) -> float:
+    """Final-approach gain schedule: the error the gain multiplies, max(e, min(floor, boost e)).
+
+    Above ``floor`` this is e (the authors' proportional law); below, the commanded motion
+    stays at what the law commands at ``floor`` (never more), until boost * e falls below it;
+    near the goal the gain is ``boost`` times the authors'. It still vanishes at the goal.
+    The authors' law approaches exponentially (time constant 1 / k: 83 steps for position,
+    ~140 steps in angle for orientation since e_q ~ angle / 2.8), so the last stretch to the
+    tolerance was crawled at k * tol and took most of the budget.
+    """
+    return max(e, min(floor, boost * e))
 
 
 def contact_velocities(dp: np.ndarray, dtheta: np.ndarray, centre: np.ndarray, contact_points: np.ndarray) -> np.ndarray:
@@ -103,15 +135,50 @@ def nearest_equivalent_angle(angle: np.ndarray, current: np.ndarray) -> np.ndarr
     return angle + math.pi * np.round((current - angle) / math.pi)
 
 
-def aim_pivot(kin: FingerKinematics, v_r: np.ndarray, config: ControllerConfig) -> tuple[np.ndarray, np.ndarray]:
+def aim_pivot(
+    kin: FingerKinematics, v_r: np.ndarray, config: ControllerConfig, drag_help: np.ndarray | None = None
+) -> tuple[np.ndarray, np.ndarray]:
     """(pivot goal, aimed mask). The goal is the signed angle about z2, from the zero-pivot
     roller axis, of a = normalize(z2 x v_r), taken as the equivalent nearest the current pivot
-    angle. Where v_r vanishes or is parallel to z2 there is nothing to aim at: hold."""
+    angle. Where v_r vanishes or is parallel to z2 there is nothing to aim at: hold.
+
+    Tie-break (ours): when both equivalents lie within ``pivot_tie_band_rad`` of 90 degrees
+    away, the nearest is a numerical coin toss (a pure translation along x or y puts fingers
+    exactly there at the start), and the two senses drag the object opposite ways. Given
+    ``drag_help`` = (z2 x (p_c - p_r)) . v_c per finger (the modelled pivot drag per radian
+    projected on the desired contact motion), the sense whose drag helps is taken, if that
+    equivalent is within the joint range."""
     a, n = safe_normalize(cross(kin.pivot_axis, v_r))
     aimed = n > config.min_velocity_m
     raw = np.arctan2(dot(a, kin.pivot_quarter_axis), dot(a, kin.pivot_zero_axis))
     goal = nearest_equivalent_angle(raw, kin.pivot)
+    if drag_help is not None and config.pivot_tie_band_rad > 0:
+        other = goal - math.pi * np.where(goal >= kin.pivot, 1.0, -1.0)
+        tie = np.abs(goal - kin.pivot) > 0.5 * math.pi - config.pivot_tie_band_rad
+        in_range = (other >= hand.JOINT_LOWER[PIVOT_IDX]) & (other <= hand.JOINT_UPPER[PIVOT_IDX])
+        helps = np.sign(other - kin.pivot) * np.sign(drag_help) > 0
+        goal = np.where(tie & in_range & helps, other, goal)
     return np.where(aimed, goal, kin.pivot), aimed
+
+
+def pivot_drag(kin: FingerKinematics, contact_points: np.ndarray) -> np.ndarray:
+    """(4, 3) displacement of each roller's material contact point per radian of pivot:
+    z2 x (p_c - p_r) (the roller turns with the pivot about z2 through its centre)."""
+    return cross(kin.pivot_axis, contact_points - kin.roller_centre)
+
+
+def pivot_rate_limit(config: ControllerConfig, beta: np.ndarray) -> np.ndarray:
+    """(4,) per-step pivot limit: min(pivot_step_limit_rad, |beta| / pivot_turn_radius_m).
+
+    The aim turns the rolling direction by at most one radian per ``pivot_turn_radius_m`` of
+    desired rolling (the contact path's minimum turning radius): the pivot drag per step stays
+    proportional to the useful motion, a small rolling demand (a late correction, noise in the
+    aim) no longer swings the roller at full rate, and the pivot holds when nothing is to roll.
+    """
+    limit = np.full(np.shape(beta), config.pivot_step_limit_rad)
+    if config.pivot_turn_radius_m > 0:
+        limit = np.minimum(limit, np.abs(beta) / config.pivot_turn_radius_m)
+    return limit
 
 
 def limit_pivot(current: np.ndarray, goal: np.ndarray, max_step_rad: float) -> np.ndarray:

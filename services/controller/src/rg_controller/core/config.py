@@ -44,6 +44,23 @@ class ControllerConfig:
     """k_w: the object is asked to rotate k_w * e_q (rad) per control step about the axis to
     the goal, e_q the paper's eq. 5 error (dimensionless). The authors' value, per 10 ms step."""
 
+    # ------------------------------------------------------------ final approach (ours)
+    approach_gain_boost: float = 3.0
+    """Final-approach gain schedule (``aim_roll.approach_error``): below the approach floors
+    the gains rise, up to this factor, so that the commanded motion per step stays at what the
+    authors' law commands at the floor instead of decaying with the error. Their proportional
+    law approaches exponentially and crawls over the last stretch at k * tolerance: a 90-degree
+    turn of the cube took 330-420 of the 600 steps (240-350 with the schedule) and the position
+    of a turning cube hovered at the 5 mm tolerance (the +x turn ended at e_p = 4.96 mm, now
+    < 1 mm). Never more motion per step than the authors' law gives at the floor, so the slip
+    risk does not grow. 1 turns the schedule off."""
+    pos_approach_floor_m: float = 0.008
+    """Position error below which the approach schedule holds the commanded translation at
+    k_v * 8 mm = 0.1 mm per step (authors' law at 8 mm), until 3 k_v e_p is smaller."""
+    rot_approach_floor: float = 0.15
+    """Eq. 5 error (~25 deg) below which the commanded rotation is held at k_w * 0.15 = 0.003 rad
+    (0.17 deg) per step, until 3 k_w e_q is smaller."""
+
     # ------------------------------------------------------------ per-step increment limits
     max_base_step_rad: float = PHYSICS_SUBSTEPS_PER_CONTROL_STEP * _BASE_PER_PHYSICS_STEP_RAD
     """4 deg per control step (0.08 deg per physics step x 50)."""
@@ -55,6 +72,24 @@ class ControllerConfig:
     """10 mm per control step (0.2 mm per physics step x 50)."""
     pivot_aim_step_rad: float = math.radians(3.0)
     """The aim turns the pivot at most this much per control step (their controller: 3 deg)."""
+    pivot_turn_radius_m: float = 0.003
+    """Ours: the aim also turns the pivot by at most |v_r| / this per control step (v_r the
+    desired rolling displacement), i.e. the roller's path on the object turns with a radius of
+    at least 3 mm (``aim_roll.pivot_rate_limit``). Turning the pivot drags the object (the
+    contact is off the pivot axis, see ``aim_roll``); at full rate on a small rolling demand the
+    drag dominated, and the swings fed on the error they caused. Measured on the cube's
+    acceptance cases: without the limit the 1 cm x translations take up to 130 steps instead of
+    80 (and with the former 100-step stuck window and 1 ms physics they got stuck at 1 mm and
+    below); at 6 mm the +y translation, whose pivots must turn ~140 deg, gets stuck at 90 %
+    command delay. 2-4 mm passed every case at every delay."""
+    pivot_tie_band_rad: float = math.radians(17.0)
+    """Ours: when both equivalent aims are within this of 90 deg away, the sense whose pivot
+    drag helps the desired contact motion is taken instead of the (numerically arbitrary)
+    nearest (``aim_roll.aim_pivot``). A pure x translation puts fingers A and D exactly at the
+    tie at the start; without the tie-break it bifurcated on rounding (passed or got stuck
+    depending on the turn radius and the delay), and the x and +y translations take 99 and
+    190 steps instead of 79 and 154. The pivot may then travel up to 90 deg + this band
+    (the authors: at most 90 deg). 0 turns it off."""
 
     # ------------------------------------------------------------ target lead (anti wind-up)
     max_base_lead_rad: float = math.radians(6.0)
@@ -63,6 +98,15 @@ class ControllerConfig:
     max_palm_lead_m: float = 0.01
     max_roller_lead_rad: float = math.radians(30.0)
     """Roller targets accumulate too, but stay within this of the measured roller angle."""
+    squeeze_leak_per_step: float = 0.05
+    """Ours: squeeze floor. Each step a base target whose squeeze (lead over the measurement in
+    the closing direction) is below the nominal one (the initial targets' lead at the first
+    step, i.e. the grasp's squeeze) is also pulled this fraction of the deficit back (time
+    constant 20 steps); a squeeze above the nominal accumulates as before. Without it the
+    commanded normal motions that the object does not follow (the sphere model's normals are
+    15-35 deg off on flat faces) drained one finger's squeeze: in a 90-degree turn of the cube
+    finger A lost its grip while B and C sat at the lead clamp, and the turn took up to 550
+    steps instead of ~350. 0 restores pure accumulation (the authors' scaling)."""
 
     # ------------------------------------------------------------ numerical guards
     min_roller_radius_m: float = 0.25 * ROLLER_RADIUS_M
@@ -104,10 +148,21 @@ class ControllerConfig:
     drop_pos_jump_m: float = 0.006
     drop_rot_jump_rad: float = math.radians(11.0)
     drop_window_steps: int = 5
-    stuck_window_steps: int = 100
+    stuck_window_steps: int = 150
     """Stuck: the progress metric e_p/reach_pos_tol + e_q/reach_ori_tol has not improved by
-    ``stuck_min_improvement`` for this many control steps (1 s; our choice)."""
+    ``stuck_min_improvement`` on its best value for this many control steps (1.5 s; our choice;
+    the authors have no stuck test, only the 600-step budget) and is not recovering (below).
+    Was 100. It must outlast the longest legitimate transient without progress: re-aiming a
+    roller by up to ~180 deg at the turning-radius-limited rate (~0.03 rad per step at
+    0.1 mm of rolling per step) takes ~100 steps, during which the pivot drag can hold the
+    object away from the goal (the cube's +y translation with the command 70 % of a period
+    late was cut at step 100 and reaches the goal at step 155)."""
     stuck_min_improvement: float = 0.2
+    stuck_trend_steps: int = 50
+    """...and it is not ``stuck_min_improvement`` below its value this many steps ago. Without
+    this clause an episode that is first carried away from the goal (the pivot swings at the
+    start of a translation drag the object) was declared stuck at step 100 while it was coming
+    back at 0.1 mm per step (the cube's 1 cm +y translation, which then reaches the goal)."""
     max_steps: int = 600
     """Step budget (the authors' 600 control steps = 6 s)."""
 
@@ -144,6 +199,8 @@ class ControllerConfig:
             close_step_rad=self.close_step_rad * k,
             palm_close_step_m=self.palm_close_step_m * k,
             drop_window_steps=steps(self.drop_window_steps),
+            squeeze_leak_per_step=1.0 - (1.0 - self.squeeze_leak_per_step) ** k,
             stuck_window_steps=steps(self.stuck_window_steps),
+            stuck_trend_steps=steps(self.stuck_trend_steps),
             max_steps=steps(self.max_steps),
         )

@@ -5,11 +5,24 @@ measured joint positions (``hand.JOINT_NAMES`` order) and the tracked object pos
 position targets for one control step. Pure: the state is an immutable value passed in and
 returned; no clock, no RNG, no I/O.
 
-Targets. Pivots are set absolutely (the aim, at most ``pivot_step_limit_rad`` from the
-measured pivot). Base and roller targets *accumulate* from the previous command, as the
-authors' action scaling does, so the grasp squeeze (the base target's lead over the measured
-angle) survives from step to step; increments never push a target more than ``max_*_lead``
-from the measurement (anti wind-up), and a target already beyond is held, not dragged back.
+Targets. Pivots are set absolutely (the aim, at most ``pivot_step_limit_rad`` and at most
+|v_r| / ``pivot_turn_radius_m`` from the measured pivot). Base and roller targets *accumulate*
+from the previous command, as the authors' action scaling does, so the grasp squeeze (the base
+target's lead over the measured angle) survives from step to step; increments never push a
+target more than ``max_*_lead`` from the measurement (anti wind-up), and a target already
+beyond is held, not dragged back.
+
+Squeeze floor (ours). Accumulation integrates every commanded normal displacement that the
+object does not follow, and on flat faces the sphere model's normals are 15-35 deg off, so the
+squeeze drifted between fingers: during a 90-degree turn of the cube finger A's lead fell to
+zero (no grip: its roller slipped and the turn crawled) while B and C sat at the 6-degree
+clamp. Each step a base target whose squeeze (its lead in the closing direction) has fallen
+below the nominal one is therefore also pulled ``squeeze_leak_per_step`` of the way back to
+measured + nominal lead, the nominal lead being the lead of the initial targets (the grasp's
+squeeze) at the first step. A squeeze above the nominal is left to accumulate: that integral
+push (up to the lead clamp) is what gives the rollers traction late in large turns; a
+symmetric leak, which also bled it off, cost 3 of 16 random cube pairs. Fingers that lost
+contact just close (no pull).
 
 Hold. A hold command (the previous targets, else the measured joints) is returned, with
 ``info.hold`` set, when an input is non-finite, a quaternion has zero norm, a pose lies
@@ -49,6 +62,9 @@ class ControllerState:
     exact fit): with the tracked pose it gives an independent centre for the contact-loss test."""
     sphere_radius_m: float | None = None
     """Reference radius of the sphere through the roller centres (object radius + roller)."""
+    base_lead_ref: np.ndarray | None = None
+    """Nominal squeeze: each base target's lead over its measured position at the first step
+    (clipped to ``max_*_lead``); the squeeze regulation pulls the lead back toward it."""
 
     @property
     def steps(self) -> int:
@@ -186,9 +202,10 @@ def step(
         gap = np.linalg.norm(kin.roller_centre - tracked_centre[None, :], axis=1) - radius_ref
         lost |= gap > config.lost_contact_margin_m
 
-    # aim
-    pivot_goal, _ = aim_roll.aim_pivot(kin, v_r, config)
-    pivot_cmd = aim_roll.limit_pivot(kin.pivot, pivot_goal, config.pivot_step_limit_rad)
+    # aim (ties broken by the modelled pivot drag), turning no faster than the rolling needs
+    drag_help = np.sum(aim_roll.pivot_drag(kin, p_c) * v_c, axis=1)
+    pivot_goal, _ = aim_roll.aim_pivot(kin, v_r, config, drag_help)
+    pivot_cmd = aim_roll.limit_pivot(kin.pivot, pivot_goal, aim_roll.pivot_rate_limit(config, beta))
     pivot_cmd = np.clip(pivot_cmd, hand.JOINT_LOWER[PIVOT_IDX], hand.JOINT_UPPER[PIVOT_IDX])
     pivot_cmd = np.where(lost, kin.pivot, pivot_cmd)
 
@@ -207,9 +224,17 @@ def step(
     d_base = np.where(lost, close, d_base)
     d_roller = np.where(lost, 0.0, d_roller)
 
-    # accumulate on the previous command, clamp the lead over the measurement
+    # accumulate on the previous command, regulate the squeeze, clamp the lead over the measurement
     prev = state.targets if state.targets is not None and np.all(np.isfinite(state.targets)) else q
     base_lead = np.where(IS_PALM, config.max_palm_lead_m, config.max_base_lead_rad)
+    lead_ref = state.base_lead_ref
+    if lead_ref is None:
+        lead_ref = np.clip(prev[BASE_IDX] - kin.base, -base_lead, base_lead)
+    leak = np.where(lost, 0.0, config.squeeze_leak_per_step)  # a finger that lost contact just closes
+    pull = kin.base + lead_ref - prev[BASE_IDX]
+    closing = np.where(IS_PALM, 1.0, -1.0)  # the direction in which a base target squeezes
+    pull = np.where(pull * closing > 0, pull, 0.0)  # only a squeeze below the nominal is pulled back
+    d_base = d_base + leak * pull
     base_cmd = _clamp_lead(prev[BASE_IDX], d_base, kin.base, base_lead)
     roller_cmd = _clamp_lead(prev[ROLLER_IDX], d_roller, kin.roller, config.max_roller_lead_rad)
 
@@ -223,7 +248,8 @@ def step(
     )
     if not (np.all(np.isfinite(targets)) and _info_finite(info)):
         return _hold(q, state, tracker, "internal non-finite value", e_p, e_q)
-    new_state = ControllerState(targets=targets, tracker=tracker, sphere_offset_obj_m=offset, sphere_radius_m=radius_ref)
+    new_state = ControllerState(targets=targets, tracker=tracker, sphere_offset_obj_m=offset, sphere_radius_m=radius_ref,
+                                base_lead_ref=lead_ref)
     return targets, new_state, info
 
 

@@ -6,7 +6,12 @@
   authors' slip criterion). The controller's own motion stays far below that (at most about
   k_v * e_p + lever * k_w per step).
 * STUCK: the progress metric e_p / reach_pos_tol + e_q / reach_ori_tol (the planner's distance)
-  has not improved by stuck_min_improvement for stuck_window_steps steps.
+  has not improved by stuck_min_improvement on its best value for stuck_window_steps steps,
+  *and* it is not recovering: it is not stuck_min_improvement below its value
+  stuck_trend_steps steps ago. The second clause keeps an episode alive while the object
+  comes back from a disturbance (e.g. the drag of a pivot swing at the start of a translation,
+  which first carries the object away from the goal), however far from its best it still is;
+  a stall, a slow drift away or a noisy plateau is still stuck after the window.
 * TIMEOUT: the step budget max_steps is spent.
 Precedence when several hold at once: REACHED, DROPPED, STUCK, TIMEOUT.
 """
@@ -77,6 +82,8 @@ class TerminationTracker:
     best_metric: float = math.inf
     best_step: int = 0
     status: Termination = Termination.RUNNING
+    history: tuple[float, ...] = field(default=())
+    """The progress metric of the last stuck_trend_steps + 1 poses (oldest first)."""
 
     def update(self, config: ControllerConfig, pose: Pose, goal: Pose) -> "TerminationTracker":
         """Account for the pose observed at step ``self.steps``; returns the new tracker whose
@@ -89,18 +96,21 @@ class TerminationTracker:
         best_metric, best_step = self.best_metric, self.best_step
         if metric < best_metric - config.stuck_min_improvement or not math.isfinite(best_metric):
             best_metric, best_step = metric, step
+        horizon = max(0, config.stuck_trend_steps)
+        history = (self.history + (metric,))[-(horizon + 1):]
+        recovering = horizon > 0 and len(history) > horizon and metric < history[0] - config.stuck_min_improvement
         if is_reached(config, e_p, e_q):
             status = Termination.REACHED
         elif is_jump(config, self.recent, pose):
             status = Termination.DROPPED
-        elif step - best_step >= config.stuck_window_steps:
+        elif step - best_step >= config.stuck_window_steps and not recovering:
             status = Termination.STUCK
         elif step >= config.max_steps:
             status = Termination.TIMEOUT
         else:
             status = Termination.RUNNING
         recent = (self.recent + (pose,))[-config.drop_window_steps:] if config.drop_window_steps > 0 else ()
-        return TerminationTracker(step + 1, recent, best_metric, best_step, status)
+        return TerminationTracker(step + 1, recent, best_metric, best_step, status, history)
 
     def tick(self, config: ControllerConfig) -> "TerminationTracker":
         """A step without a usable pose: time passes (the budget still applies), nothing else."""
