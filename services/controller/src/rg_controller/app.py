@@ -49,6 +49,8 @@ from .core import ControllerConfig, Termination, init_state, step
 
 log = logging.getLogger("rg.controller")
 HAND_BACKENDS = ("sim", "hand_io")
+START_TIMEOUT_S = 2.0
+"""How long a request waits for the first fresh state and pose."""
 STAMP_SLACK_S = 1e-3
 """A state sample counts as the next control period when its stamp is at most this early."""
 
@@ -148,8 +150,14 @@ class ControllerApp:
             raise MessageError(f"goal position {list(req.goal.pos_m)} outside the workspace "
                                f"±{hand.WORKSPACE_HALF_EXTENT_M} m", "out_of_workspace")
         deadline = time.monotonic() + req.timeout_s
+        # only samples published after the request arrived count: a pose from before a reset
+        # (still younger than the deadline) would otherwise look like a jump, i.e. a drop
+        counts = (self.rollers.count, self.pose.count)
+        start_by = min(deadline, time.monotonic() + START_TIMEOUT_S)
+        self.rollers.wait_newer(counts[0], max(0.0, start_by - time.monotonic()))
+        self.pose.wait_newer(counts[1], max(0.0, start_by - time.monotonic()))
         try:
-            _, pose0 = self._wait_inputs(min(deadline, time.monotonic() + 2.0))
+            _, pose0 = self._wait_inputs(start_by)
         except _Holding as e:
             raise MessageError(f"cannot start: {e}", "unavailable") from None
         start = pose0.pose
