@@ -48,6 +48,9 @@ def default_data_dir() -> Path:
     env = os.environ.get(ENV_DATA)
     if env:
         return Path(env)
+    vendored = repo_root() / "data" / "authors_point_clouds"
+    if vendored.is_dir():
+        return vendored
     return repo_root().parent / "shared" / "data" / "authors_point_clouds"
 
 
