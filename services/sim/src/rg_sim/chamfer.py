@@ -2,7 +2,7 @@
 
     python -m rg_sim.chamfer [--data DIR] [--seed 0]
 
-``DIR`` defaults to ``$RG_AUTHORS_CLOUDS`` or else ``../shared/data/authors_point_clouds``
+``DIR`` defaults to ``$RG_AUTHORS_CLOUDS``, else the vendored ``data/authors_point_clouds`` of the checkout, else ``../shared/data/authors_point_clouds``
 relative to the repository root (the handouts folder beside the checkout). It must hold
 ``train/*.npy`` and ``test/*.npy`` (N x 3 float64, metres, object frame). Exits with status 2
 and a clear message when the folder is missing.
