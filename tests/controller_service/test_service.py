@@ -1,0 +1,124 @@
+"""The controller service driving the sim service through real Zenoh (both as subprocesses).
+
+Acceptance of the controller issue: the cube, from the workspace centre, reaches 90 degrees
+about each of x, y and z and a 1 cm translation along each axis within the success thresholds
+(5 mm, eq. 5 error 0.05); stopping the sim mid-motion stops the commands; a restarted sim
+serves a new request without restarting the controller.
+"""
+
+from __future__ import annotations
+
+import math
+import threading
+import time
+
+import msgpack
+import pytest
+
+from rg_common import codec, keys
+from rg_common.geometry import Pose, quat_from_axis_angle
+from rg_common.messages import ManipulateReply, ManipulateRequest, ResetReply, ResetRequest
+from rg_stack.clients import ServiceError, call
+from tests.zenoh_helpers import Liveliness, client, python_module, router, spawn, stop, wait_for
+
+RATE = "2.0"  # the sim runs twice as fast as real time; the controller follows the sim's clock
+GOALS = {
+    "rot_x_90": Pose.of([0, 0, 0], quat_from_axis_angle([1, 0, 0], math.pi / 2)),
+    "rot_y_90": Pose.of([0, 0, 0], quat_from_axis_angle([0, 1, 0], math.pi / 2)),
+    "rot_z_90": Pose.of([0, 0, 0], quat_from_axis_angle([0, 0, 1], math.pi / 2)),
+    "x_10mm": Pose.of([0.01, 0, 0], [1, 0, 0, 0]),
+    "y_10mm": Pose.of([0, 0.01, 0], [1, 0, 0, 0]),
+    "z_10mm": Pose.of([0, 0, 0.01], [1, 0, 0, 0]),
+}
+
+
+@pytest.fixture(scope="module")
+def stack():
+    with router() as ep:
+        procs = {"sim": spawn(python_module("rg_sim", "--connect", ep, "--rate-factor", RATE, "--log-level", "WARNING")),
+                 "controller": spawn(python_module("rg_controller", "--connect", ep, "--log-level", "WARNING"))}
+        try:
+            with client(ep) as s:
+                live = Liveliness(s, keys.alive_all())
+                try:
+                    assert wait_for(lambda: {keys.alive("sim"), keys.alive("controller")} <= set(live.present), 30.0), \
+                        [p.poll() for p in procs.values()]
+                finally:
+                    live.close()
+                yield ep, s, procs
+        finally:
+            for p in procs.values():
+                stop(p)
+
+
+def _reset(s, obj="cube") -> ResetReply:
+    reply = call(s, keys.srv_sim_reset(), ResetRequest(obj, Pose.identity(), seed=0), ResetReply, 30.0)
+    assert reply.ok
+    return reply
+
+
+@pytest.mark.parametrize("name", sorted(GOALS))
+def test_cube_reaches_goal_from_the_centre(stack, name):
+    _, s, _ = stack
+    _reset(s)
+    reply = call(s, keys.srv_manipulate(), ManipulateRequest("cube", GOALS[name], use_planner=False, timeout_s=30.0),
+                 ManipulateReply, 45.0)
+    assert reply.success, reply
+    assert reply.pos_error_m < 0.005 and reply.orientation_error < 0.05
+    assert 0 < reply.steps <= 600
+
+
+def test_goal_outside_the_workspace_is_refused(stack):
+    _, s, _ = stack
+    with pytest.raises(ServiceError) as e:
+        call(s, keys.srv_manipulate(), ManipulateRequest("cube", Pose.of([0.05, 0, 0], [1, 0, 0, 0]), False, 5.0), ManipulateReply, 10.0)
+    assert e.value.error == "out_of_workspace"
+    # a malformed request from a plain client gets the codec's error, the service lives on
+    replies = list(s.get(keys.srv_manipulate(), payload=msgpack.packb({"object": "cube", "goal": {"pos_m": [0, 0, 0], "quat_wxyz": [0, 0, 0, 0]}}), timeout=10))
+    assert replies[0].err is not None
+    assert msgpack.unpackb(replies[0].err.payload.to_bytes())["error"] == "bad_quaternion"
+
+
+def test_sim_stopped_mid_motion_stops_commands_and_a_restarted_sim_is_served(stack):
+    ep, s, procs = stack
+    _reset(s)
+    last = {"state": 0.0, "cmd": 0.0}
+    subs = [s.declare_subscriber(keys.state_rollers(), lambda _x: last.__setitem__("state", time.monotonic())),
+            s.declare_subscriber(keys.cmd_joints(), lambda _x: last.__setitem__("cmd", time.monotonic()))]
+    try:
+        goal = GOALS["rot_z_90"]
+        result: dict = {}
+        worker = threading.Thread(target=lambda: result.setdefault("r", _try_manipulate(s, goal, 4.0)))
+        worker.start()
+        assert wait_for(lambda: last["cmd"] > 0 and time.monotonic() - last["cmd"] < 0.05, 10.0), "controller never commanded"
+        time.sleep(0.5)
+        stop(procs["sim"])
+        t_stop = time.monotonic()
+        time.sleep(1.0)
+        # the controller commands only on fresh state: its last command follows the last state
+        # sample by less than the deadline (0.1 s) + 100 ms
+        assert last["cmd"] - last["state"] < 0.2, (last, t_stop)
+        worker.join(timeout=30)
+        assert result["r"] is not None and not result["r"].success
+        # restart the sim: the same controller serves a new request
+        procs["sim"] = spawn(python_module("rg_sim", "--connect", ep, "--rate-factor", RATE, "--log-level", "WARNING"))
+        live = Liveliness(s, keys.alive("sim"))
+        try:
+            assert wait_for(lambda: live.present, 30.0)
+        finally:
+            live.close()
+        _reset(s)
+        reply = call(s, keys.srv_manipulate(), ManipulateRequest("cube", GOALS["x_10mm"], use_planner=False, timeout_s=30.0),
+                     ManipulateReply, 45.0)
+        assert reply.success, reply
+    finally:
+        for sub in subs:
+            sub.undeclare()
+
+
+def _try_manipulate(s, goal, timeout_s) -> ManipulateReply | None:
+    try:
+        return call(s, keys.srv_manipulate(), ManipulateRequest("cube", goal, use_planner=False, timeout_s=timeout_s),
+                    ManipulateReply, timeout_s + 10)
+    except ServiceError:
+        return None
