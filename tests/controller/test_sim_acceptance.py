@@ -12,27 +12,18 @@ tolerance, and a stuck test that ended a recovering translation at step 100.
 
 from __future__ import annotations
 
-import math
-
 import pytest
-
-from rg_common.geometry import Pose, pose_errors, quat_from_axis_angle
+import rg_sim.sim as sim_module
+from rg_common.geometry import Pose, pose_errors
 from rg_controller.core import ControllerConfig, Termination, init_state, step
 
-sim_module = pytest.importorskip("rg_sim.sim")
+from tests.controller_goals import ACCEPTANCE_GOALS
 
 CFG = ControllerConfig()
 DELAY_FRACTION = 0.5
 """Command latency as a fraction of the control period."""
 
-GOALS = {
-    "rot +x 90": Pose.of([0, 0, 0], quat_from_axis_angle([1, 0, 0], math.pi / 2)),
-    "rot +y 90": Pose.of([0, 0, 0], quat_from_axis_angle([0, 1, 0], math.pi / 2)),
-    "rot +z 90": Pose.of([0, 0, 0], quat_from_axis_angle([0, 0, 1], math.pi / 2)),
-    "+1 cm x": Pose.of([0.01, 0, 0], [1, 0, 0, 0]),
-    "+1 cm y": Pose.of([0, 0.01, 0], [1, 0, 0, 0]),
-    "+1 cm z": Pose.of([0, 0, 0.01], [1, 0, 0, 0]),
-}
+GOALS = ACCEPTANCE_GOALS
 
 
 @pytest.fixture(scope="module")

@@ -8,28 +8,34 @@ serves a new request without restarting the controller.
 
 from __future__ import annotations
 
-import math
 import threading
 import time
 
 import msgpack
 import pytest
-
-from rg_common import codec, keys
-from rg_common.geometry import Pose, quat_from_axis_angle
-from rg_common.messages import ManipulateReply, ManipulateRequest, ResetReply, ResetRequest
+from rg_common import keys
+from rg_common.geometry import Pose
+from rg_common.messages import (
+    ManipulateReply,
+    ManipulateRequest,
+    ResetReply,
+    ResetRequest,
+)
 from rg_stack.clients import ServiceError, call
-from tests.zenoh_helpers import Liveliness, client, python_module, router, spawn, stop, wait_for
+
+from tests.controller_goals import ACCEPTANCE_GOALS
+from tests.zenoh_helpers import (
+    Liveliness,
+    client,
+    python_module,
+    router,
+    spawn,
+    stop,
+    wait_for,
+)
 
 RATE = "2.0"  # the sim runs twice as fast as real time; the controller follows the sim's clock
-GOALS = {
-    "rot_x_90": Pose.of([0, 0, 0], quat_from_axis_angle([1, 0, 0], math.pi / 2)),
-    "rot_y_90": Pose.of([0, 0, 0], quat_from_axis_angle([0, 1, 0], math.pi / 2)),
-    "rot_z_90": Pose.of([0, 0, 0], quat_from_axis_angle([0, 0, 1], math.pi / 2)),
-    "x_10mm": Pose.of([0.01, 0, 0], [1, 0, 0, 0]),
-    "y_10mm": Pose.of([0, 0.01, 0], [1, 0, 0, 0]),
-    "z_10mm": Pose.of([0, 0, 0.01], [1, 0, 0, 0]),
-}
+GOALS = ACCEPTANCE_GOALS
 
 
 @pytest.fixture(scope="module")
@@ -86,7 +92,7 @@ def test_sim_stopped_mid_motion_stops_commands_and_a_restarted_sim_is_served(sta
     subs = [s.declare_subscriber(keys.state_rollers(), lambda _x: last.__setitem__("state", time.monotonic())),
             s.declare_subscriber(keys.cmd_joints(), lambda _x: last.__setitem__("cmd", time.monotonic()))]
     try:
-        goal = GOALS["rot_z_90"]
+        goal = GOALS["rot +z 90"]
         result: dict = {}
         worker = threading.Thread(target=lambda: result.setdefault("r", _try_manipulate(s, goal, 4.0)))
         worker.start()
@@ -108,7 +114,7 @@ def test_sim_stopped_mid_motion_stops_commands_and_a_restarted_sim_is_served(sta
         finally:
             live.close()
         _reset(s)
-        reply = call(s, keys.srv_manipulate(), ManipulateRequest("cube", GOALS["x_10mm"], use_planner=False, timeout_s=30.0),
+        reply = call(s, keys.srv_manipulate(), ManipulateRequest("cube", GOALS["+1 cm x"], use_planner=False, timeout_s=30.0),
                      ManipulateReply, 45.0)
         assert reply.success, reply
     finally:
