@@ -16,7 +16,6 @@ import time
 import zenoh
 
 from rg_common import keys
-from rg_common.geometry import Pose
 from rg_common.messages import ManipulateReply, ManipulateRequest, ResetReply, ResetRequest
 from rg_common.objects import OBJECT_NAMES
 from rg_common.runtime import configure_logging, install_stop_signals

@@ -7,7 +7,6 @@ on arrays indexed by finger (order of ``hand.FINGERS``: A, B, C, D = palm).
 
 from __future__ import annotations
 
-import math
 from dataclasses import dataclass
 
 import numpy as np
