@@ -1,0 +1,167 @@
+"""train_all (skip / resume), the model card, and the fresh-pair check, on a tiny model trained
+for a second on a tiny synthetic dataset (the real simulator runs the fresh episodes)."""
+
+from __future__ import annotations
+
+import copy
+import json
+import math
+
+import numpy as np
+import pytest
+from rg_planner.learn import card, fresh, train_all
+from rg_planner.learn.dataset import PairTable, ShardMeta, episode_ids, write_shard
+from rg_planner.learn.quat import quat_angle_many
+from rg_planner.learn.sampling import sample_pairs, shard_rng
+
+PHYSICS = {"timestep_s": 0.0002, "substeps": 50}
+TINY = ("--epochs 2 --steps-per-epoch 3 --batch-size 32 --points 16 --point-widths 8,8,8 --head-widths 8 "
+        "--cloud-samples 1 --cloud-copies 2")
+
+
+def _synthetic(folder, n, shard):
+    """Cube pairs labelled by a known rule (relative rotation < 60 deg), generator seed 3."""
+    s, g = sample_pairs(shard_rng(3, "cube", shard), n)
+    label = (quat_angle_many(s[:, 3:], g[:, 3:]) < math.radians(60)).astype(int)
+    t = PairTable.build("cube", s, g, label, episode_ids=episode_ids(shard, n))
+    write_shard(folder, t, ShardMeta("cube", 3, "synthetic rule", PHYSICS, shard_index=shard))
+
+
+@pytest.fixture(scope="module")
+def trained(tmp_path_factory):
+    root = tmp_path_factory.mktemp("shipped")
+    data, models, runs = root / "data", root / "models", root / "runs"
+    for k in range(2):
+        _synthetic(data, 120, k)
+    argv = ["--data", str(data), "--out", str(models), "--models", "cube", "--parallel", "1", "--threads", "1",
+            "--max-time-s-object", "20", "--runs", str(runs), "--train-args", TINY]
+    assert train_all.main(argv) == 0
+    return {"root": root, "data": data, "models": models, "runs": runs, "argv": argv}
+
+
+def test_train_all_writes_a_complete_sidecar_and_the_card(trained):
+    models = trained["models"]
+    side = json.loads((models / "cube.json").read_text())
+    assert side["complete"] and side["cloud_source"] == "sim" and side["file_bytes"] == (models / "cube.pt").stat().st_size
+    files = side["dataset"]["files"]
+    assert [f["name"] for f in files] == ["cube-00000.parquet", "cube-00001.parquet"]
+    assert sum(f["rows"] for f in files) == side["data"]["rows"] == 240
+    assert all(f["sha256"] == train_all.file_sha256(trained["data"] / f["name"]) for f in files)
+    assert side["settings"]["max_time_s"] == 20 and side["settings"]["model"]["n_points"] == 16
+    text = (models / card.CARD_NAME).read_text()
+    assert text == card.render_card(models)
+    assert f"ROC AUC **{side['metrics']['auc']:.3f}**" in text
+    assert "240 pose pairs" in text and "below the issue's 20 000-pair target" in text
+    assert "precision on fresh pairs not measured" in text
+
+
+def test_train_all_skips_finished_models_and_resumes_interrupted_ones(trained, capsys):
+    models, argv = trained["models"], trained["argv"]
+    pt, side_path = models / "cube.pt", models / "cube.json"
+    before = (pt.stat().st_mtime_ns, side_path.read_text())
+    assert train_all.main(argv) == 0
+    assert "[cube] skipped" in capsys.readouterr().out
+    assert (pt.stat().st_mtime_ns, side_path.read_text()) == before
+    # stopped while training (sidecar not marked complete, checkpoint present): continue, not skip
+    side = json.loads(before[1])
+    side.pop("complete")
+    side_path.write_text(json.dumps(side))
+    assert train_all.main(argv) == 0
+    out = capsys.readouterr().out
+    assert "resuming" in out and "resumed from" in out
+    again = json.loads(side_path.read_text())
+    assert again["complete"] and again["epochs_run"] == side["epochs_run"]
+    assert again["history"] == side["history"]
+
+
+def _sidecar(rows, auc):
+    per = {o: {"n": 40, "positives": 9, "auc": 0.81 + i / 100, "accuracy": 0.7, "precision": 0.6, "recall": 0.5}
+           for i, o in enumerate(("cube", "mug"))}
+    return {
+        "name": "unified", "target": "unified", "objects": ["cube", "mug", "rectangular"], "parameters": 1234,
+        "best_epoch": 3, "epochs_run": 5, "train_time_s": 12.5, "device": "cpu", "torch": "x", "code_version": "test",
+        "created_utc": "2000-01-01T00:00:00+00:00", "cloud_source": "sim",
+        "metrics": {"n": 80, "positives": 18, "auc": auc, "accuracy": 0.7125, "precision": 0.55, "recall": 0.61,
+                    "accuracy@0.75": 0.8, "precision@0.75": 0.875, "recall@0.75": 0.4, "per_object": per},
+        "data": {"shards": 4, "rows": rows, "positives": 100, "train_rows": rows - 80, "val_rows": 80,
+                 "train_groups": 300, "val_groups": 33, "by_object": {"cube": 200, "mug": 200},
+                 "by_source": {"sampled": 350, "rebalanced": 50}, "generator_seeds": [0],
+                 "controller_versions": ['rg-controller 0.1.0 aim-and-roll {"max_steps": 600}'],
+                 "physics": ['{"engine": "mujoco 9", "substeps": 50, "timestep_s": 0.0002}']},
+        "settings": {"epochs": 100, "batch_size": 256, "lr": 0.001, "weight_decay": 0.0, "patience": 8, "val_fraction": 0.1,
+                     "seed": 0, "augment": True, "cloud_samples": 4, "cloud_copies": 16, "max_time_s": 600.0,
+                     "model": {"n_points": 256, "point_widths": [64, 128, 256], "head_widths": [128, 64],
+                               "pooling": "meanmax", "pose_features": True, "dropout": 0.0}},
+    }
+
+
+def test_card_renders_sidecar_metrics_and_limitations(tmp_path):
+    (tmp_path / "unified.pt").write_bytes(b"0" * 2048)
+    (tmp_path / "unified.json").write_text(json.dumps(_sidecar(400, 0.8771)))
+    text = card.render_card(tmp_path)
+    for s in ("ROC AUC **0.877**", "| 0.75 (planner) | 0.800 | 0.875 | 0.400 |", "| cube | 40 | 9 | 0.810 |",
+              "| mug | 40 | 9 | 0.820 |", "1 234 parameters", "mujoco 9, timestep 0.2 ms, 50 substeps",
+              "rg-controller 0.1.0 aim-and-roll (config sha1", "350 sampled + 50 rebalanced",
+              "Unified validation ROC AUC >= 0.85: **met** (0.877)", "no validation rows of rectangular",
+              "trained on 400 pose pairs, below the issue's 20 000-pair target", "early stopping",
+              "does not list its data files", "Folder: 2 files"):
+        assert s in text, s
+    big = _sidecar(25_000, 0.70)
+    (tmp_path / "unified.json").write_text(json.dumps(big))
+    text = card.render_card(tmp_path)
+    assert "20 000-pair target" not in text and "**NOT met** (0.700)" in text
+    # fresh results: shown, judged against the target, stale once the weights change
+    doc = {"model": "unified", "model_sha256": card.file_sha256(tmp_path / "unified.pt"), "threshold": 0.75, "seed": 7,
+           "steps": 600, "controller_matches_training": True,
+           "results": {"cube": fresh.fresh_metrics(np.array([1, 1, 0, 0, 1]), np.array([0.9, 0.8, 0.95, 0.1, 0.2]))}}
+    (tmp_path / "unified.fresh.json").write_text(json.dumps(doc))
+    text = card.render_card(tmp_path)
+    assert "| cube | 5 | 3 (60.0 %) | 3 | 0.667 (0.21-0.94) |" in text
+    assert "precision@0.75 >= 0.8: **NOT met** (0.667, 3 predicted reachable)" in text
+    assert "only 3 of 5 pairs predicted reachable" in text and "stale" not in text
+    (tmp_path / "unified.pt").write_bytes(b"1" * 2048)
+    assert "fresh-pair results are stale" in card.render_card(tmp_path)
+    # a sidecar without weights and weights without a sidecar are both visible
+    (tmp_path / "mug.pt").write_bytes(b"0")
+    copy_side = copy.deepcopy(big)
+    (tmp_path / "cube.json").write_text(json.dumps(copy_side))
+    text = card.render_card(tmp_path)
+    assert "`mug`: shipped without a sidecar" in text and "`cube`: sidecar without weights" in text
+
+
+def test_fresh_metrics_counts_are_consistent():
+    y = np.array([1, 0, 1, 1, 0, 0, 1, 0])
+    p = np.array([0.9, 0.8, 0.76, 0.2, 0.1, 0.74, 0.75, 0.3])
+    m = fresh.fresh_metrics(y, p, requested=10)
+    assert (m["tp"], m["fp"], m["fn"], m["tn"]) == (3, 1, 1, 3) and m["predicted_positive"] == 4
+    assert m["precision"] == 0.75 and m["recall"] == 0.75 and m["positives"] == 4 and m["pairs"] == 8
+    lo, hi = m["precision_ci95"]
+    assert lo < 0.75 < hi
+    assert "only 8 of 10 pairs usable" in m["note"] and "rough estimate" in m["note"]
+    none = fresh.fresh_metrics(np.array([0, 0]), np.array([0.1, 0.2]))
+    assert none["precision"] is None and none["auc"] is None and "precision undefined" in none["note"]
+
+
+def test_fresh_simulates_scores_and_writes_json(trained):
+    """Four fresh pairs of 20 control steps through datagen's episodes in the real simulator."""
+    pytest.importorskip("rg_sim.batch")
+    pytest.importorskip("rg_controller.policy")
+    models, root = trained["models"], trained["root"]
+    pt = models / "cube.pt"
+    with pytest.raises(ValueError, match="not fresh"):
+        fresh.check_model(str(pt), pairs=4, seed=3, steps=20, processes=1, cache=root / "fresh", log=lambda s: None)
+    argv = ["--model", str(pt), "--pairs", "4", "--steps", "20", "--processes", "1", "--cache", str(root / "fresh")]
+    assert fresh.main(argv) == 0
+    doc = json.loads((models / "cube.fresh.json").read_text())
+    assert doc["model"] == "cube" and doc["seed"] == fresh.DEFAULT_SEED and doc["training_generator_seeds"] == [3]
+    assert doc["model_sha256"] == card.file_sha256(pt) and doc["steps"] == 20
+    r = doc["results"]["cube"]
+    assert r["pairs"] == 4
+    assert r["tp"] + r["fp"] + r["fn"] + r["tn"] == 4 and r["tp"] + r["fp"] == r["predicted_positive"]
+    assert r["tp"] + r["fn"] == r["positives"] and r["positive_rate"] == r["positives"] / 4
+    assert r["episodes"] - r["grasp_failures"] - r["unhealthy"] >= 4
+    text = (models / card.CARD_NAME).read_text()
+    assert "**Fresh pairs**" in text and "| cube | 4 |" in text and text == card.render_card(models)
+    # the simulated pairs are cached: a second run reuses them and gives the same numbers
+    assert fresh.main(argv) == 0
+    assert json.loads((models / "cube.fresh.json").read_text())["results"]["cube"] == r
