@@ -114,21 +114,23 @@ class ServiceNode:
         self.close()
 
     def close(self) -> None:
+        """Leave: the token first (peers see the service go at once), then the workers, then
+        every declared entity (newest first), then the session."""
         self.stop_event.set()
+        if self._token is not None:
+            try:
+                self._token.undeclare()
+            except Exception:  # already gone with the session
+                pass
+            self._token = None
         for t in self._threads:
             t.join(timeout=1.0)
         for ent in reversed(self._declared):
             try:
                 ent.undeclare()
-            except Exception:  # already gone with the session
-                pass
-        self._declared.clear()
-        if self._token is not None:
-            try:
-                self._token.undeclare()
             except Exception:
                 pass
-            self._token = None
+        self._declared.clear()
         if self.session is not None:
             self.session.close()
             self.session = None
