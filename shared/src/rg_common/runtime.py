@@ -1,9 +1,10 @@
 """Service runtime shared by every service.
 
 A :class:`ServiceNode` owns one Zenoh session and everything declared on it: the liveliness
-token ``rg/<hand>/alive/<service>``, subscribers, queryables and publishers. Leaving its
-``with`` block undeclares all of them (newest first), then the token, then closes the
-session: a Zenoh process with a callback still declared never exits.
+token ``rg/<hand>/alive/<service>`` (declared by ``announce()`` once the service is ready),
+subscribers, queryables and publishers. Leaving its ``with`` block undeclares the token, joins
+the workers, undeclares everything else (newest first) and closes the session: a Zenoh
+process with a callback still declared never exits.
 
 :func:`run_service` is the common ``__main__``: it configures logging once, turns SIGINT and
 SIGTERM into a normal stop, opens the node and runs the service's setup and loop.
