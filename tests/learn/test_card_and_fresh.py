@@ -144,8 +144,8 @@ def test_fresh_metrics_counts_are_consistent():
 
 def test_fresh_simulates_scores_and_writes_json(trained):
     """Four fresh pairs of 20 control steps through datagen's episodes in the real simulator."""
-    pytest.importorskip("rg_sim.batch")
-    pytest.importorskip("rg_controller.policy")
+    import importlib; importlib.import_module("rg_sim.batch")  # always installed in the workspace: fail, never skip
+    import importlib; importlib.import_module("rg_controller.policy")  # always installed in the workspace: fail, never skip
     models, root = trained["models"], trained["root"]
     pt = models / "cube.pt"
     with pytest.raises(ValueError, match="not fresh"):

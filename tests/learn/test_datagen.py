@@ -99,8 +99,8 @@ def test_refuses_the_test_object():
 
 def test_real_simulator_smoke(tmp_path):
     """Two short episodes through the sim's batch API and the aim-and-roll controller."""
-    pytest.importorskip("rg_sim.batch")
-    pytest.importorskip("rg_controller.policy")
+    import importlib; importlib.import_module("rg_sim.batch")  # always installed in the workspace: fail, never skip
+    import importlib; importlib.import_module("rg_controller.policy")  # always installed in the workspace: fail, never skip
     cfg = DatagenConfig("cube", 1, pairs_per_shard=2, rebalance=0, seed=0, steps=20, processes=1)
     counts = generate(cfg, tmp_path, progress=False, log=lambda s: None)
     assert counts["sampled_shards"] == 1
