@@ -93,14 +93,14 @@ def test_registry(tmp_path, monkeypatch):
     monkeypatch.setenv(registry.ENV_MODELS, str(tmp_path))
     before = set(registry.available_models())
     torch.manual_seed(0)
-    save_model(tmp_path / "unified.pt", ReachabilityNet(SMALL), {"target": "unified"})
-    (tmp_path / "unified.json").write_text('{"metrics": {"auc": 0.5}}')
-    assert "unified" in registry.available_models() and set(registry.available_models()) - before == {"unified"}
-    sc = registry.load_scorer("unified")
-    assert isinstance(sc, Scorer) and sc.name == "unified" and sc.meta == {"target": "unified"}
-    assert registry.model_info("unified") == {"metrics": {"auc": 0.5}}
+    save_model(tmp_path / "scratch_model.pt", ReachabilityNet(SMALL), {"target": "unified"})
+    (tmp_path / "scratch_model.json").write_text('{"metrics": {"auc": 0.5}}')
+    assert set(registry.available_models()) - before == {"scratch_model"}
+    sc = registry.load_scorer("scratch_model")
+    assert isinstance(sc, Scorer) and sc.name == "scratch_model" and sc.meta == {"target": "unified"}
+    assert registry.model_info("scratch_model") == {"metrics": {"auc": 0.5}}
     assert registry.model_for_object("mug") in ("mug", "unified")
-    assert isinstance(registry.load_scorer(str(tmp_path / "unified.pt")), LearnedScorer)
+    assert isinstance(registry.load_scorer(str(tmp_path / "scratch_model.pt")), LearnedScorer)
     with pytest.raises(KeyError):
         registry.load_scorer("no_such_model")
     with pytest.raises(KeyError):
