@@ -20,7 +20,7 @@ from rg_common.runtime import configure_logging, install_stop_signals
 from rg_common.zconfig import DEFAULT_ROUTER_ENDPOINT
 
 from . import clients, demo, evaluate
-from .launcher import BACKEND_SERVICES, SERVICE_MODULES, ProcessExited, Stack, plan_stack
+from .launcher import BACKEND_SERVICES, SERVICE_MODULES, Stack, plan_stack
 
 log = logging.getLogger("rg")
 
@@ -48,10 +48,7 @@ def cmd_up(args: argparse.Namespace) -> int:
             elif not stop.is_set():
                 return 1
             stack.supervise()
-    except ProcessExited as e:
-        print(f"rg up: {e}", file=sys.stderr, flush=True)
-        return 1
-    except RuntimeError as e:
+    except RuntimeError as e:  # ProcessExited, or the router never came up
         print(f"rg up: {e}", file=sys.stderr, flush=True)
         return 1
     print("rg up: stopped", flush=True)

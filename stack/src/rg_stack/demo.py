@@ -21,8 +21,8 @@ from rg_common.objects import OBJECT_NAMES
 from rg_common.runtime import configure_logging, install_stop_signals
 from rg_common.zconfig import make_config
 
-from .clients import ServiceError, add_pose_args, call, describe_pose, pose_from_args
-from .launcher import ProcessExited, Stack, plan_stack
+from .clients import add_pose_args, call, describe_pose, pose_from_args
+from .launcher import Stack, plan_stack
 
 DEFAULT_ENDPOINT = "tcp/127.0.0.1:7447"
 
@@ -92,10 +92,7 @@ def cmd_demo(args: argparse.Namespace) -> int:
                 req = ManipulateRequest(args.object, goal, use_planner=args.planner, timeout_s=args.timeout_s)
                 reply = call(session, keys.srv_manipulate(args.hand), req, ManipulateReply, args.timeout_s + 15.0)
                 elapsed = time.monotonic() - t1
-    except ServiceError as e:
-        print(f"demo: {e}", file=sys.stderr)
-        return 1
-    except (ProcessExited, RuntimeError, zenoh.ZError) as e:
+    except (RuntimeError, zenoh.ZError) as e:  # ServiceError, ProcessExited, no router
         print(f"demo: {e}", file=sys.stderr)
         return 1
     _summary(reply, elapsed, time.monotonic() - t0, record)
