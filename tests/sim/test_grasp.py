@@ -126,3 +126,21 @@ def test_rolling_one_pair_turns_the_cube_as_rolling_kinematics_predicts(sim):
     assert cos_axis > math.cos(math.radians(10)), f"turned about {rot / angle}, expected {u * np.sign(rate)}"
     assert 0.8 < angle / np.linalg.norm(predicted) < 1.2, f"{math.degrees(angle):.1f} deg vs {math.degrees(np.linalg.norm(predicted)):.1f}"
     assert sim.healthy()
+
+
+def test_episode_after_a_failed_grasp_runs_no_control_steps(sim):
+    """A reset that could not grasp is not a controller outcome: the batch API must not spend
+    control steps on it (unless asked to), and must say the grasp failed."""
+    from rg_sim.batch import EpisodeSpec, HoldPolicy, run_episode
+
+    spec = EpisodeSpec("cube", Pose.of([0.0, 0.0, 0.2], [1, 0, 0, 0]), seed=0, steps=20)
+    calls = []
+
+    def policy(obs):
+        calls.append(obs.step)
+        return HoldPolicy()(obs)
+
+    tr = run_episode(sim, spec, policy)
+    assert not tr.grasp_ok and tr.steps == 0 and calls == [] and len(tr.object_pos_m) == 1
+    tr = run_episode(sim, spec, policy, run_failed_grasp=True)
+    assert not tr.grasp_ok and tr.steps == 20 and calls == list(range(20))

@@ -86,10 +86,13 @@ class Trajectory:
         return len(self.targets)
 
 
-def run_episode(sim: HandSim, spec: EpisodeSpec, policy: Policy, grasp_config: GraspConfig | None = None) -> Trajectory:
+def run_episode(sim: HandSim, spec: EpisodeSpec, policy: Policy, grasp_config: GraspConfig | None = None,
+                run_failed_grasp: bool = False) -> Trajectory:
+    """One episode. When the reset could not grasp the object the policy is not run (zero steps:
+    the episode is not a controller outcome) unless ``run_failed_grasp``."""
     t0 = time.perf_counter()
     res: GraspResult = sim.reset(spec.object_name, spec.pose, spec.seed, grasp_config)
-    n = spec.steps
+    n = spec.steps if res.ok or run_failed_grasp else 0
     qs = np.empty((n + 1, hand.N_JOINTS))
     tg = np.empty((n, hand.N_JOINTS))
     ps = np.empty((n + 1, 3))
