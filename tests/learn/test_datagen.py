@@ -2,7 +2,10 @@
 
 from __future__ import annotations
 
+import importlib
 import math
+import subprocess
+import sys
 
 import numpy as np
 import pytest
@@ -99,8 +102,8 @@ def test_refuses_the_test_object():
 
 def test_real_simulator_smoke(tmp_path):
     """Two short episodes through the sim's batch API and the aim-and-roll controller."""
-    import importlib; importlib.import_module("rg_sim.batch")  # always installed in the workspace: fail, never skip
-    import importlib; importlib.import_module("rg_controller.policy")  # always installed in the workspace: fail, never skip
+    importlib.import_module("rg_sim.batch")  # always installed in the workspace: fail, never skip
+    importlib.import_module("rg_controller.policy")
     cfg = DatagenConfig("cube", 1, pairs_per_shard=2, rebalance=0, seed=0, steps=20, processes=1)
     counts = generate(cfg, tmp_path, progress=False, log=lambda s: None)
     assert counts["sampled_shards"] == 1
@@ -110,3 +113,31 @@ def test_real_simulator_smoke(tmp_path):
     assert len(ds) + m.extra["grasp_failures"] + m.extra["unhealthy"] == 2
     assert set(ds.table.reason) <= {"reached", "dropped", "stuck", "timeout"}
     assert np.all(ds.table.steps <= 21)
+
+
+def test_ray_backend_gives_the_process_pools_episodes(tmp_path):
+    """`--ray local`: the same command on a Ray started in its process (a real Ray runtime, one
+    actor per CPU) writes the same shard as the local process pool: same settled starts, labels,
+    reasons and step counts for the same seeds."""
+    args = ["--object", "cube", "--shards", "1", "--pairs-per-shard", "6", "--rebalance", "0", "--steps", "20",
+            "--processes", "1", "--quiet"]
+    run = subprocess.run([sys.executable, "-m", "rg_planner.learn.datagen", *args, "--out", str(tmp_path / "ray"),
+                          "--ray", "local"], capture_output=True, text=True, timeout=240,
+                         env={**__import__("os").environ, "RAY_ENABLE_UV_RUN_RUNTIME_ENV": "0"})
+    assert run.returncode == 0, run.stderr[-2000:]
+    cfg = DatagenConfig("cube", 1, pairs_per_shard=6, rebalance=0, seed=0, steps=20, processes=1)
+    generate(cfg, tmp_path / "pool", progress=False, log=lambda s: None)
+    a, b = read_dataset(tmp_path / "ray"), read_dataset(tmp_path / "pool")
+    assert len(b) >= 2, "the seed gives graspable starts"
+    assert len(a) == len(b) and a.metas[0].extra["grasp_failures"] == b.metas[0].extra["grasp_failures"]
+    np.testing.assert_array_equal(a.table.start, b.table.start)
+    np.testing.assert_array_equal(a.table.label, b.table.label)
+    np.testing.assert_array_equal(a.table.pos_error_m, b.table.pos_error_m)
+    assert list(a.table.reason) == list(b.table.reason) and list(a.table.steps) == list(b.table.steps)
+
+
+def test_cli_refuses_zero_processes_without_ray(tmp_path):
+    from rg_planner.learn.datagen import main
+
+    with pytest.raises(SystemExit):
+        main(["--object", "cube", "--out", str(tmp_path), "--shards", "1", "--processes", "0"])

@@ -14,7 +14,7 @@ targets (hand.JOINT_NAMES order), or ``None`` to end the episode. Both must be p
 
 The control callback closes the loop, so ``mujoco.rollout`` (open-loop controls) does not
 apply; the physics substeps run in one ``mj_step(nstep=...)`` call and episodes are spread
-over processes.
+over processes (or over a Ray cluster: ``ray_address``, see ``ray_backend``).
 """
 
 from __future__ import annotations
@@ -142,10 +142,17 @@ def _run_one(spec: EpisodeSpec) -> Trajectory:
 
 def run_episodes(specs: Sequence[EpisodeSpec], policy_factory: PolicyFactory, processes: int = 1,
                  timestep_s: float = DEFAULT_TIMESTEP_S, control_period_s: float = CONTROL_PERIOD_S,
-                 progress: Callable[[int, int], None] | None = None) -> list[Trajectory]:
-    """Run episodes (in order of ``specs``), in this process or spread over ``processes``."""
+                 progress: Callable[[int, int], None] | None = None, ray_address: str | None = None) -> list[Trajectory]:
+    """Run episodes (in order of ``specs``), in this process or spread over ``processes``; with
+    ``ray_address``, over Ray actors instead (``ray_backend``; ``processes <= 0``: one per CPU)."""
     specs = list(specs)
     out: list[Trajectory] = []
+    if ray_address is not None:
+        from .ray_backend import run_episodes_ray
+
+        if not specs:
+            return out
+        return run_episodes_ray(specs, policy_factory, processes, timestep_s, control_period_s, progress, ray_address)
     if processes <= 1:
         _init_worker(timestep_s, control_period_s, policy_factory)
         for i, s in enumerate(specs):

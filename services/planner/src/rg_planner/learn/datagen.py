@@ -2,7 +2,7 @@
 pairs and write labelled Parquet shards (``dataset.py``).
 
     python -m rg_planner.learn.datagen --object cube --out data/reach --shards 40 \\
-        --pairs-per-shard 256 [--rebalance 2] [--processes 2] [--seed 0] [--steps 600]
+        --pairs-per-shard 256 [--rebalance 2] [--processes 2] [--seed 0] [--steps 600] [--ray auto]
 
 Per object and shard index ``k`` (shards already on disk are skipped, so an interrupted run
 resumes where it stopped and redraws nothing):
@@ -36,6 +36,7 @@ import sys
 import time
 from collections.abc import Callable, Sequence
 from dataclasses import asdict, dataclass, field
+from functools import partial
 from pathlib import Path
 from typing import Any
 
@@ -106,8 +107,9 @@ reports progress."""
 
 
 def sim_runner(object_name: str, starts: np.ndarray, goals: np.ndarray, seeds: np.ndarray, steps: int,
-               processes: int, advance: Callable[[int], None]) -> list[Outcome]:
-    """Episodes in the simulator's batch API with the aim-and-roll controller."""
+               processes: int, advance: Callable[[int], None], ray_address: str | None = None) -> list[Outcome]:
+    """Episodes in the simulator's batch API with the aim-and-roll controller (over a process
+    pool, or over Ray actors when ``ray_address`` is given)."""
     from rg_common.geometry import Pose, pose_errors
     from rg_controller.core import ControllerConfig, classify_sequence
     from rg_sim.batch import EpisodeSpec, run_episodes
@@ -121,7 +123,8 @@ def sim_runner(object_name: str, starts: np.ndarray, goals: np.ndarray, seeds: n
         advance(i - done[0])
         done[0] = i
 
-    trajs = run_episodes(specs, GoalFactory(goal_poses, steps), processes=processes, progress=progress)
+    trajs = run_episodes(specs, GoalFactory(goal_poses, steps), processes=processes, progress=progress,
+                         ray_address=ray_address)
     cfg = ControllerConfig(max_steps=steps)
     out = []
     for tr in trajs:
@@ -296,11 +299,18 @@ def main(argv: list[str] | None = None) -> int:
     p.add_argument("--rebalance", type=int, default=2, help="noisy copies per positive (0: none)")
     p.add_argument("--seed", type=int, default=0, help="generator seed (the same seed resumes the same run)")
     p.add_argument("--steps", type=int, default=DEFAULT_STEPS, help="control-step budget per episode")
-    p.add_argument("--processes", type=int, default=2)
+    p.add_argument("--processes", type=int, default=2,
+                   help="worker processes (with --ray: actors, 0 = one per CPU of the cluster)")
+    p.add_argument("--ray", metavar="ADDRESS", default=None,
+                   help="run the episodes on Ray: 'auto' (the cluster this node joined with `ray start`), "
+                        "'ray://HOST:10001', or 'local' (start Ray here); default: a local process pool")
     p.add_argument("--quiet", action="store_true")
     a = p.parse_args(argv)
+    if a.processes < 0 or (a.processes == 0 and a.ray is None):
+        p.error("--processes must be >= 1 (0 only with --ray)")
     cfg = DatagenConfig(a.object, a.shards, a.pairs_per_shard, a.rebalance, a.seed, a.steps, a.processes)
-    counts = generate(cfg, a.out, progress=not a.quiet)
+    runner = sim_runner if a.ray is None else partial(sim_runner, ray_address=a.ray)
+    counts = generate(cfg, a.out, runner=runner, progress=not a.quiet)
     print(json.dumps(counts))
     return 0
 
