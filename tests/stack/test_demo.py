@@ -13,10 +13,13 @@ from tests.zenoh_helpers import endpoint, free_port
 def test_rg_demo_succeeds_and_writes_a_recording(tmp_path):
     rrd = tmp_path / "demo.rrd"
     out = subprocess.run([sys.executable, "-m", "rg_stack", "demo", "--record", str(rrd), "--rate-factor", "2",
-                          "--timeout-s", "30", "--listen", endpoint(free_port())],
+                          "--timeout-s", "60", "--listen", endpoint(free_port())],
                          capture_output=True, text=True, timeout=180)
     assert out.returncode == 0, out.stdout + out.stderr
     assert "demo: SUCCESS (reached)" in out.stdout
+    assert "(with the planner)" in out.stdout
+    waypoints = [ln for ln in out.stdout.splitlines() if ln.strip().startswith("waypoint")]
+    assert len(waypoints) >= 2, out.stdout  # the start and at least the goal, from srv/plan
     # the summary's errors are within the success thresholds
     line = next(ln for ln in out.stdout.splitlines() if "errors:" in ln)
     pos_mm = float(line.split("position")[1].split("mm")[0])

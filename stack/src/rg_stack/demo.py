@@ -1,8 +1,10 @@
 """``rg demo``: the main job, end to end, on one machine with no hardware.
 
-Starts the simulated stack (its own router, sim, controller, planner when asked, recorder),
-grasps an object at a start pose (``srv/sim/reset``), moves it to a goal pose through
-``srv/manipulate``, prints a summary, saves the Rerun recording and stops every process.
+Starts the simulated stack (its own router, sim, controller, planner, recorder), grasps an
+object at a start pose (``srv/sim/reset``), plans and executes the move to a goal pose through
+``srv/manipulate``, prints a summary (waypoints, final errors, steps, time), saves the Rerun
+recording and stops every process. Defaults: the cube, from the grasp frame's origin to 90 deg
+about z and 5 mm along x, with the planner (``--no-planner``: 30 deg, the controller alone).
 """
 
 from __future__ import annotations
@@ -34,8 +36,9 @@ def register(sub) -> None:
     add_pose_args(d, "start")
     add_pose_args(d, "goal")
     d.add_argument("--seed", type=int, default=0, help="sim reset seed (default: %(default)s)")
-    d.add_argument("--planner", action=argparse.BooleanOptionalAction, default=False,
-                   help="plan waypoints with the RRT planner (default: off, drive straight: the paper's condition 3)")
+    d.add_argument("--planner", action=argparse.BooleanOptionalAction, default=True,
+                   help="plan waypoints with the RRT planner and the shipped unified model (default: on; "
+                        "--no-planner drives straight: the paper's condition 3)")
     d.add_argument("--planner-args", default="", metavar="ARGS", help="extra arguments for rg-planner, e.g. '--scorer synthetic'")
     d.add_argument("--record", default="demo.rrd", metavar="FILE.rrd", help="Rerun recording to write (default: %(default)s; '' for none)")
     d.add_argument("--rate-factor", type=float, default=1.0, help="sim speed relative to real time (default: %(default)s)")
@@ -46,11 +49,17 @@ def register(sub) -> None:
     d.set_defaults(func=cmd_demo)
 
 
+DEFAULT_GOAL_POS_M = (0.005, 0.0, 0.0)
+DEFAULT_GOAL_ROT_DEG = 90.0
+"""Without goal flags (planner on): 90 degrees about z and 5 mm along x."""
+DEFAULT_GOAL_ROT_DEG_NO_PLANNER = 30.0
+"""... and with --no-planner: 30 degrees, a move the controller alone makes."""
+
+
 def _default_goal(args: argparse.Namespace) -> None:
-    """Without goal flags: 30 degrees about z and 5 mm along x, a move the controller alone makes."""
     if args.goal_pos_m is None and args.goal_rotvec_deg is None and args.goal_quat is None:
-        args.goal_pos_m = [0.005, 0.0, 0.0]
-        args.goal_rotvec_deg = [0.0, 0.0, 30.0]
+        args.goal_pos_m = list(DEFAULT_GOAL_POS_M)
+        args.goal_rotvec_deg = [0.0, 0.0, DEFAULT_GOAL_ROT_DEG if args.planner else DEFAULT_GOAL_ROT_DEG_NO_PLANNER]
 
 
 def cmd_demo(args: argparse.Namespace) -> int:
