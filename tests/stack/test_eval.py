@@ -10,19 +10,34 @@ import sys
 
 def test_eval_quick_writes_table_figure_and_recordings_and_resumes(tmp_path):
     out = tmp_path / "ablation"
-    cmd = [sys.executable, "-m", "rg_stack", "eval", "--quick", "--conditions", "c3", "--processes", "1", "--out", str(out)]
+    cmd = [sys.executable, "-m", "rg_stack", "eval", "--quick", "--processes", "1", "--out", str(out)]
     run = subprocess.run(cmd, capture_output=True, text=True, timeout=600)
     assert run.returncode == 0, run.stdout + run.stderr
     rows = [json.loads(line) for line in (out / "results.jsonl").read_text().splitlines()]
-    assert {(r["object"], r["condition"]) for r in rows} == {("cube", "c3"), ("prism_w_handle", "c3")}
+    # E (unseen) has no per-object model: no condition 1 for it
+    assert {(r["object"], r["condition"]) for r in rows} == {
+        ("cube", "c1"), ("cube", "c2"), ("cube", "c3"), ("prism_w_handle", "c2"), ("prism_w_handle", "c3")}
     for r in rows:
-        assert r["grasp_ok"] and 0 < r["steps"] <= 150
+        assert r["grasp_ok"] and 0 < r["steps"] <= 150 * r["waypoints"]
         assert r["success"] == (r["pos_error_m"] < 0.005 and r["orientation_error"] < 0.05)
+        assert r["condition"] != "c3" or r["waypoints"] == 1  # straight to the goal
+    plans = json.loads((out / "plans.json").read_text())
+    assert plans["c1/cube"][0]["model"] == "cube" and plans["c2/prism_w_handle"][0]["model"] == "unified"
+    for key in ("c1/cube", "c2/cube", "c2/prism_w_handle"):
+        p = plans[key][0]
+        assert len(p["model_sha256"]) == 64
+        if p["found"]:  # the path ends at the goal
+            assert p["waypoints"][-1] == plans[f"pairs/{key.split('/')[1]}"][0][1]
     table = list(csv.DictReader((out / "results.csv").open()))
-    assert len(table) == 2 and {t["label"] for t in table} == {"A", "E"}
+    assert len(table) == 5 and {t["label"] for t in table} == {"A", "E"}
     assert (out / "fig6.png").stat().st_size > 10_000
-    assert (out / "trial_cube_c3.rrd").exists()
+    assert (out / "trial_cube_c3.rrd").exists() and (out / "trial_cube_c2.rrd").exists()
     assert "| A cube | c3 | 1 |" in (out / "summary.md").read_text()
     # resumable: a second run finds every trial done and runs none
     again = subprocess.run(cmd, capture_output=True, text=True, timeout=300)
-    assert again.returncode == 0 and "2 trials done, 0 to run" in again.stdout
+    assert again.returncode == 0 and "5 trials done, 0 to run" in again.stdout, again.stdout + again.stderr
+    # ... but plans made with other weights are not mixed with this model's
+    plans["c2/cube"][0]["model_sha256"] = "0" * 64
+    (out / "plans.json").write_text(json.dumps(plans))
+    stale = subprocess.run(cmd, capture_output=True, text=True, timeout=300)
+    assert stale.returncode == 2 and "cannot resume" in stale.stdout and "c2 plans for cube" in stale.stdout

@@ -19,7 +19,9 @@ Planning happens once per (object, pair, condition) from the requested start wit
 planner's defaults (seeded by the pair); when no path is found the trial drives straight to
 the goal (``plan_found`` is false in the results), which is what a user would do next.
 
-Resumable: trials already in ``results.jsonl`` are skipped. Outputs in ``--out``:
+Resumable: trials already in ``results.jsonl`` are skipped; a folder made with other settings,
+or whose plans were made with other model weights (each plan records its model's SHA-256), is
+refused rather than mixed. Outputs in ``--out``:
 ``results.jsonl`` (one line per trial), ``results.csv``, ``summary.md``, ``fig6.png`` and, with
 ``--record``, Rerun recordings of the first pair of each object under each condition.
 """
@@ -96,14 +98,48 @@ def draw_pairs(obj: str, pairs: int, seed: int, max_draws: int = 200) -> list[tu
 
 
 # ------------------------------------------------------------------ planning
-def plan_paths(obj: str, pairs: list[tuple[Pose, Pose]], condition: str, timeout_s: float) -> list[dict]:
-    """Waypoints (without the start) per pair for a planner condition."""
-    from rg_planner.core import PlannerConfig, plan
-    from rg_planner.learn.registry import load_scorer, model_for_object
+def condition_model(obj: str, condition: str) -> str:
+    """The shipped model a planner condition uses for ``obj``."""
+    from rg_planner.learn.registry import model_for_object
 
     model = UNIFIED if condition == "c2" else model_for_object(obj)
     if model is None:
         raise RuntimeError(f"no per-object model for {obj}")
+    return model
+
+
+def model_sha256(model: str) -> str:
+    import hashlib
+
+    from rg_planner.learn.registry import model_path
+
+    return hashlib.sha256(model_path(model).read_bytes()).hexdigest()
+
+
+def check_resumable(out: Path, settings: dict, plans: dict) -> str | None:
+    """Why the trials in ``out`` cannot be resumed with these settings and models (None: they can)."""
+    path = out / "settings.json"
+    if path.exists():
+        old = json.loads(path.read_text())
+        for k in ("pairs", "repeats", "steps_per_waypoint", "plan_timeout_s", "seed", "quick"):
+            if k in old and old[k] != settings[k]:
+                return f"{path} was made with {k}={old[k]!r}, this run has {settings[k]!r}"
+    for key, paths in plans.items():
+        if key.startswith("pairs/") or not paths:
+            continue
+        cond, obj = key.split("/", 1)
+        if paths[0].get("model_sha256") != model_sha256(condition_model(obj, cond)):
+            return f"the {cond} plans for {obj} in {out / 'plans.json'} were made with another {paths[0].get('model')!r} model"
+    return None
+
+
+def plan_paths(obj: str, pairs: list[tuple[Pose, Pose]], condition: str, timeout_s: float) -> list[dict]:
+    """Waypoints (without the start) per pair for a planner condition."""
+    from rg_planner.core import PlannerConfig, plan
+    from rg_planner.learn.registry import load_scorer
+
+    model = condition_model(obj, condition)
+    sha = model_sha256(model)
     scorer = load_scorer(model)
     cfg = PlannerConfig(timeout_s=timeout_s)
     out = []
@@ -112,7 +148,7 @@ def plan_paths(obj: str, pairs: list[tuple[Pose, Pose]], condition: str, timeout
         res = plan(start, goal, scorer, obj, cfg, seed=i)
         wall = time.perf_counter() - t0
         wps = [w.to_dict() for w in res.waypoints[1:]] if res.found else [goal.to_dict()]
-        out.append({"model": model, "found": bool(res.found), "waypoints": wps, "planning_time_s": wall,
+        out.append({"model": model, "model_sha256": sha, "found": bool(res.found), "waypoints": wps, "planning_time_s": wall,
                     "scores": [float(s) for s in res.scores] if res.found else []})
     return out
 
@@ -283,6 +319,10 @@ def cmd_eval(args: argparse.Namespace) -> int:
     settings["friction_range"] = FRICTION_RANGE
     plans_path = out / "plans.json"
     plans = json.loads(plans_path.read_text()) if plans_path.exists() else {}
+    why = check_resumable(out, settings, plans)
+    if why:
+        print(f"rg eval: cannot resume: {why}; pass another --out (or remove the folder)")
+        return 2
     pairs_by_obj: dict[str, list[tuple[Pose, Pose]]] = {}
     for obj in objects:
         key = f"pairs/{obj}"
