@@ -41,3 +41,19 @@ def test_eval_quick_writes_table_figure_and_recordings_and_resumes(tmp_path):
     (out / "plans.json").write_text(json.dumps(plans))
     stale = subprocess.run(cmd, capture_output=True, text=True, timeout=300)
     assert stale.returncode == 2 and "cannot resume" in stale.stdout and "c2 plans for cube" in stale.stdout
+
+
+def test_plan_paths_records_found_paths_ending_at_the_goal():
+    """A planner condition's plans as the trials use them: without the start, ending at the
+    goal, with the edge scores (an always-reachable scorer, so every pair has a path)."""
+    from rg_common.geometry import Pose, quat_from_axis_angle
+    from rg_planner.core.scorer import ConstantScorer
+    from rg_stack.evaluate import plan_paths
+
+    start = Pose.identity()
+    goal = Pose.of([0.004, 0.0, 0.0], quat_from_axis_angle([0, 0, 1], 1.0))
+    plans = plan_paths("cube", [(start, goal)], "c2", 3.0, scorer=ConstantScorer(1.0), model="const", sha="x")
+    (p,) = plans
+    assert p["found"] and p["model"] == "const" and p["waypoints"][-1] == goal.to_dict()
+    assert p["waypoints"][0] != start.to_dict() and len(p["edge_scores"]) == len(p["waypoints"])
+    assert all(s == 1.0 for s in p["edge_scores"])

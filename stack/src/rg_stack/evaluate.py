@@ -133,14 +133,17 @@ def check_resumable(out: Path, settings: dict, plans: dict) -> str | None:
     return None
 
 
-def plan_paths(obj: str, pairs: list[tuple[Pose, Pose]], condition: str, timeout_s: float) -> list[dict]:
-    """Waypoints (without the start) per pair for a planner condition."""
+def plan_paths(obj: str, pairs: list[tuple[Pose, Pose]], condition: str, timeout_s: float,
+               scorer=None, model: str | None = None, sha: str = "") -> list[dict]:
+    """Waypoints (without the start) per pair for a planner condition (``scorer``: injected
+    instead of the condition's shipped model, for tests)."""
     from rg_planner.core import PlannerConfig, plan
     from rg_planner.learn.registry import load_scorer
 
-    model = condition_model(obj, condition)
-    sha = model_sha256(model)
-    scorer = load_scorer(model)
+    if scorer is None:
+        model = condition_model(obj, condition)
+        sha = model_sha256(model)
+        scorer = load_scorer(model)
     cfg = PlannerConfig(timeout_s=timeout_s)
     out = []
     for i, (start, goal) in enumerate(pairs):
@@ -149,7 +152,7 @@ def plan_paths(obj: str, pairs: list[tuple[Pose, Pose]], condition: str, timeout
         wall = time.perf_counter() - t0
         wps = [w.to_dict() for w in res.waypoints[1:]] if res.found else [goal.to_dict()]
         out.append({"model": model, "model_sha256": sha, "found": bool(res.found), "waypoints": wps, "planning_time_s": wall,
-                    "scores": [float(s) for s in res.scores] if res.found else []})
+                    "timed_out": bool(res.timed_out), "edge_scores": [float(x) for x in res.edge_scores]})
     return out
 
 
