@@ -146,3 +146,21 @@ def test_resume_continues_and_refuses_other_settings(tmp_path):
         train(ds, "prism_w_handle", tmp_path / "p.pt", cfg, **kw)
     with pytest.raises(ValueError, match="no training rows"):
         train(ds, "mug", tmp_path / "p.pt", cfg, **kw)
+
+
+def test_selection_by_mean_per_object_auc():
+    """Pooled AUC rewards ranking the easy object above the hard one; object_auc only counts
+    the ranking within each object. Counted by hand: cube's negative is on top (AUC 0), the
+    mug's positive beats one of three negatives (1/3); pooled, 10 of 16 pairs are ordered."""
+    from rg_planner.learn.train import evaluate, selection_score
+
+    labels = np.array([1, 1, 0, 1, 1, 0, 0, 0])
+    objects = np.array(["cube"] * 4 + ["mug"] * 4)
+    probs = np.array([0.8, 0.85, 0.9, 0.7, 0.1, 0.2, 0.05, 0.3])
+    m = evaluate(labels, probs, objects)
+    assert m["per_object"]["cube"]["auc"] == pytest.approx(0.0)
+    assert m["per_object"]["mug"]["auc"] == pytest.approx(1 / 3)
+    assert selection_score(m, "object_auc") == pytest.approx(1 / 6)
+    assert selection_score(m, "auc") == pytest.approx(10 / 16) == m["auc"]
+    with pytest.raises(ValueError):
+        selection_score(m, "accuracy")

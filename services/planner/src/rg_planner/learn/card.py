@@ -136,7 +136,8 @@ def stop_reason(side: dict[str, Any]) -> str:
         return f"the epoch limit ({s['epochs']})"
     if cap is not None and t is not None and t >= cap:
         return f"the time cap ({num(float(cap), 0)} s)"
-    return f"early stopping ({s.get('patience', '?')} epochs without a better validation AUC)"
+    what = "mean per-object validation AUC" if s.get("select") == "object_auc" else "validation AUC"
+    return f"early stopping ({s.get('patience', '?')} epochs without a better {what})"
 
 
 def architecture(side: dict[str, Any]) -> str:

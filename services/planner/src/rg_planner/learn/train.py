@@ -142,6 +142,21 @@ def evaluate(labels: np.ndarray, probs: np.ndarray, objects: np.ndarray | None =
     return m
 
 
+SELECT_CHOICES = ("auc", "object_auc")
+
+
+def selection_score(metrics: dict[str, Any], select: str) -> float:
+    """The validation number model selection maximises (``-inf`` when undefined)."""
+    if select == "auc":
+        v = metrics["auc"]
+    elif select == "object_auc":
+        per = [m["auc"] for m in metrics.get("per_object", {}).values() if math.isfinite(m["auc"])]
+        v = float(np.mean(per)) if per else metrics["auc"]
+    else:
+        raise ValueError(f"select must be one of {SELECT_CHOICES}, got {select!r}")
+    return v if math.isfinite(v) else -math.inf
+
+
 # ------------------------------------------------------------------------ settings
 @dataclass(frozen=True)
 class TrainConfig:
@@ -163,6 +178,11 @@ class TrainConfig:
     """FPS subsets (random starts) drawn from each cloud sample for training."""
     max_time_s: float | None = None
     """Stop (after the current epoch) once training has run this long."""
+    select: str = "auc"
+    """Model selection / early stopping on ``auc`` (pooled validation ROC AUC) or ``object_auc``
+    (the mean of the per-object AUCs: how well pairs are ranked *within* an object, which is
+    what the planner needs; a pooled AUC also rewards knowing that the cube is easier than the
+    mug)."""
     model: ModelConfig = field(default_factory=ModelConfig)
 
     def to_dict(self) -> dict[str, Any]:
@@ -433,7 +453,8 @@ def train(
         row = {"epoch": epoch, "train_loss": total / steps, "val_auc": metrics["auc"],
                "val_accuracy": metrics["accuracy"], "elapsed_s": round(state["elapsed_s"], 2)}
         state["history"].append(row)
-        auc = metrics["auc"] if math.isfinite(metrics["auc"]) else -math.inf
+        auc = selection_score(metrics, cfg.select)
+        row["val_selection"] = auc
         improved = auc > state["best_auc"] + cfg.min_delta
         if improved:
             state.update(best_auc=auc, best_epoch=epoch, since_best=0, best_metrics=metrics)
@@ -442,7 +463,8 @@ def train(
             out.with_suffix(SIDECAR_SUFFIX).write_text(json.dumps(sidecar(), indent=2) + "\n")
         else:
             state["since_best"] += 1
-        log(f"epoch {epoch}: loss {row['train_loss']:.4f}, val AUC {metrics['auc']:.4f}, acc {metrics['accuracy']:.3f}, "
+        sel = "" if cfg.select == "auc" else f", {cfg.select} {auc:.4f}"
+        log(f"epoch {epoch}: loss {row['train_loss']:.4f}, val AUC {metrics['auc']:.4f}{sel}, acc {metrics['accuracy']:.3f}, "
             f"precision {metrics['precision']:.3f}, recall {metrics['recall']:.3f}{' (best)' if improved else ''}")
         checkpoint.parent.mkdir(parents=True, exist_ok=True)
         tmp = checkpoint.with_name(checkpoint.name + ".tmp")
@@ -477,6 +499,8 @@ def build_parser() -> argparse.ArgumentParser:
     for name in ("lr", "weight_decay", "val_fraction", "min_delta"):
         p.add_argument(f"--{name.replace('_', '-')}", type=float, default=getattr(d, name))
     p.add_argument("--max-time-s", type=float, default=None)
+    p.add_argument("--select", choices=SELECT_CHOICES, default=d.select,
+                   help="validation number for model selection and early stopping (default: %(default)s)")
     p.add_argument("--no-augment", action="store_true", help="no symmetry augmentation")
     m = ModelConfig()
     p.add_argument("--paper-model", action="store_true", help="the authors' network (1024 points, mean pooling, no pose features)")
@@ -507,7 +531,7 @@ def config_from_args(a: argparse.Namespace) -> TrainConfig:
     return TrainConfig(epochs=a.epochs, steps_per_epoch=a.steps_per_epoch, batch_size=a.batch_size, lr=a.lr,
                        weight_decay=a.weight_decay, patience=a.patience, min_delta=a.min_delta,
                        val_fraction=a.val_fraction, seed=a.seed, augment=not a.no_augment,
-                       cloud_samples=a.cloud_samples, cloud_copies=a.cloud_copies, max_time_s=a.max_time_s,
+                       cloud_samples=a.cloud_samples, cloud_copies=a.cloud_copies, max_time_s=a.max_time_s, select=a.select,
                        model=ModelConfig.from_dict(mk))
 
 
