@@ -121,7 +121,7 @@ def check_resumable(out: Path, settings: dict, plans: dict) -> str | None:
     path = out / "settings.json"
     if path.exists():
         old = json.loads(path.read_text())
-        for k in ("pairs", "repeats", "steps_per_waypoint", "plan_timeout_s", "seed", "quick"):
+        for k in ("pairs", "repeats", "steps_per_waypoint", "seed", "quick"):
             if k in old and old[k] != settings[k]:
                 return f"{path} was made with {k}={old[k]!r}, this run has {settings[k]!r}"
     for key, paths in plans.items():
@@ -130,30 +130,56 @@ def check_resumable(out: Path, settings: dict, plans: dict) -> str | None:
         cond, obj = key.split("/", 1)
         if paths[0].get("model_sha256") != model_sha256(condition_model(obj, cond)):
             return f"the {cond} plans for {obj} in {out / 'plans.json'} were made with another {paths[0].get('model')!r} model"
+        if paths[0].get("timeout_s") != settings["plan_timeout_s"]:
+            return f"the {cond} plans for {obj} were made with a {paths[0].get('timeout_s')} s planning budget"
     return None
 
 
 def plan_paths(obj: str, pairs: list[tuple[Pose, Pose]], condition: str, timeout_s: float,
-               scorer=None, model: str | None = None, sha: str = "") -> list[dict]:
-    """Waypoints (without the start) per pair for a planner condition (``scorer``: injected
-    instead of the condition's shipped model, for tests)."""
-    from rg_planner.core import PlannerConfig, plan
-    from rg_planner.learn.registry import load_scorer
-
+               scorer=None, model: str | None = None, sha: str = "", processes: int = 1) -> list[dict]:
+    """Waypoints (without the start) per pair for a planner condition, planned in ``processes``
+    worker processes (one torch thread and one copy of the model each). ``scorer``: injected
+    instead of the condition's shipped model (in this process; for tests)."""
+    jobs = [(obj, i, start.to_dict(), goal.to_dict(), timeout_s) for i, (start, goal) in enumerate(pairs)]
     if scorer is None:
         model = condition_model(obj, condition)
         sha = model_sha256(model)
-        scorer = load_scorer(model)
-    cfg = PlannerConfig(timeout_s=timeout_s)
-    out = []
-    for i, (start, goal) in enumerate(pairs):
-        t0 = time.perf_counter()
-        res = plan(start, goal, scorer, obj, cfg, seed=i)
-        wall = time.perf_counter() - t0
-        wps = [w.to_dict() for w in res.waypoints[1:]] if res.found else [goal.to_dict()]
-        out.append({"model": model, "model_sha256": sha, "found": bool(res.found), "waypoints": wps, "planning_time_s": wall,
-                    "timed_out": bool(res.timed_out), "edge_scores": [float(x) for x in res.edge_scores]})
-    return out
+        if processes > 1 and len(jobs) > 1:
+            with mp.get_context("spawn").Pool(min(processes, len(jobs)), initializer=_init_planner, initargs=(model,)) as pool:
+                results = pool.map(_plan_one, jobs, chunksize=1)
+        else:
+            _init_planner(model)
+            results = [_plan_one(j) for j in jobs]
+    else:
+        _PLANNER["scorer"] = scorer
+        results = [_plan_one(j) for j in jobs]
+    return [{"model": model, "model_sha256": sha, **r} for r in results]
+
+
+_PLANNER: dict = {}
+
+
+def _init_planner(model: str) -> None:
+    import torch
+    from rg_planner.learn.registry import load_scorer
+
+    torch.set_num_threads(1)
+    _PLANNER["scorer"] = load_scorer(model)
+
+
+def _plan_one(job: tuple) -> dict:
+    from rg_planner.core import PlannerConfig, plan
+
+    obj, i, start, goal, timeout_s = job
+    start = Pose.of(start["pos_m"], start["quat_wxyz"])
+    goal = Pose.of(goal["pos_m"], goal["quat_wxyz"])
+    t0 = time.perf_counter()
+    res = plan(start, goal, _PLANNER["scorer"], obj, PlannerConfig(timeout_s=timeout_s), seed=i)
+    wall = time.perf_counter() - t0
+    wps = [w.to_dict() for w in res.waypoints[1:]] if res.found else [goal.to_dict()]
+    return {"found": bool(res.found), "waypoints": wps, "planning_time_s": wall, "timeout_s": timeout_s,
+            "timed_out": bool(res.timed_out),
+            "edge_scores": [float(x) for x in res.edge_scores]}
 
 
 # ------------------------------------------------------------------ execution (worker processes)
@@ -295,7 +321,8 @@ def register(sub) -> None:
     e.add_argument("--pairs", type=int, default=5, help="start/goal pairs per object (default: %(default)s)")
     e.add_argument("--repeats", type=int, default=5, help="repeats per pair (default: %(default)s)")
     e.add_argument("--steps-per-waypoint", type=int, default=600)
-    e.add_argument("--plan-timeout-s", type=float, default=10.0)
+    e.add_argument("--plan-timeout-s", type=float, default=30.0,
+                   help="planning budget per pair (default: %(default)s s; pairs are planned in parallel over --processes)")
     e.add_argument("--seed", type=int, default=0)
     e.add_argument("--processes", type=int, default=2)
     e.add_argument("--record", action=argparse.BooleanOptionalAction, default=True, help="Rerun recordings of pair 0 (default: on)")
@@ -337,7 +364,7 @@ def cmd_eval(args: argparse.Namespace) -> int:
             if c == "c3" or f"{c}/{obj}" in plans:
                 continue
             print(f"planning {obj} ({CONDITION_NAMES[c]}) ...", flush=True)
-            plans[f"{c}/{obj}"] = plan_paths(obj, pairs_by_obj[obj], c, args.plan_timeout_s)
+            plans[f"{c}/{obj}"] = plan_paths(obj, pairs_by_obj[obj], c, args.plan_timeout_s, processes=args.processes)
             plans_path.write_text(json.dumps(plans))
     results_path = out / "results.jsonl"
     done = set()
