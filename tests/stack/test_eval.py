@@ -57,3 +57,27 @@ def test_plan_paths_records_found_paths_ending_at_the_goal():
     assert p["found"] and p["model"] == "const" and p["waypoints"][-1] == goal.to_dict()
     assert p["waypoints"][0] != start.to_dict() and len(p["edge_scores"]) == len(p["waypoints"])
     assert all(s == 1.0 for s in p["edge_scores"])
+
+
+def test_a_planner_success_is_simulated_again_and_recorded_with_its_waypoints(tmp_path):
+    """Fig. 7 recordings: the successful planner trial is re-run (same seeds) and written with
+    the object's trajectory and the planned waypoints."""
+    import argparse
+
+    from rerun.chunk import RrdReader
+    from rg_common.geometry import Pose, quat_from_axis_angle
+    from rg_planner.core.scorer import ConstantScorer
+    from rg_stack.evaluate import plan_paths, record_planner_successes
+
+    start = Pose.identity()
+    goal = Pose.of([0.003, 0.0, 0.0], quat_from_axis_angle([0, 0, 1], 0.4))
+    plans = {"c2/cube": plan_paths("cube", [(start, goal)], "c2", 3.0, scorer=ConstantScorer(1.0), model="const")}
+    rows = [{"object": "cube", "condition": "c2", "pair": 0, "repeat": 0, "plan_found": True, "success": True},
+            {"object": "cube", "condition": "c3", "pair": 0, "repeat": 0, "plan_found": False, "success": True}]
+    args = argparse.Namespace(seed=0, steps_per_waypoint=30)
+    written = record_planner_successes(rows, {"cube": [(start, goal)]}, plans, args, tmp_path)
+    assert written == [tmp_path / "trial_cube_c2_success.rrd"]
+    paths = {str(c.entity_path) for c in RrdReader(str(written[0])).stream().to_chunks()}
+    assert {"/waypoints", "/object", "/trajectory"} <= paths, paths
+    # already there: not simulated again
+    assert record_planner_successes(rows, {"cube": [(start, goal)]}, plans, args, tmp_path) == []

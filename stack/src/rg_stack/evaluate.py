@@ -23,7 +23,9 @@ Resumable: trials already in ``results.jsonl`` are skipped; a folder made with o
 or whose plans were made with other model weights (each plan records its model's SHA-256), is
 refused rather than mixed. Outputs in ``--out``:
 ``results.jsonl`` (one line per trial), ``results.csv``, ``summary.md``, ``fig6.png`` and, with
-``--record``, Rerun recordings of the first pair of each object under each condition.
+``--record`` (default), Rerun recordings of the first pair of each object under each condition
+(``trial_<object>_<condition>.rrd``) and, per object, of the first planner trial that succeeded
+along a found path (``trial_<object>_<condition>_success.rrd``, Fig. 7).
 """
 
 from __future__ import annotations
@@ -372,19 +374,12 @@ def cmd_eval(args: argparse.Namespace) -> int:
         done = {json.loads(line)["key"] for line in results_path.read_text().splitlines() if line.strip()}
     jobs = []
     for obj in objects:
-        for i, (start, goal) in enumerate(pairs_by_obj[obj]):
+        for i in range(len(pairs_by_obj[obj])):
             for r in range(args.repeats):
                 for c in conditions_for(obj, conds):
                     t = Trial(obj, i, r, c)
-                    if t.key in done:
-                        continue
-                    p = plans[f"{c}/{obj}"][i] if c != "c3" else {"found": False, "waypoints": [goal.to_dict()]}
-                    jobs.append({"key": t.key, **asdict(t), "start": start.to_dict(), "goal": goal.to_dict(),
-                                 "waypoints": p["waypoints"], "plan_found": bool(p["found"]),
-                                 "friction_scale": friction_scale(obj, i, r, args.seed),
-                                 "sim_seed": args.seed * REPEAT_SEED_STRIDE + r,
-                                 "steps_per_waypoint": args.steps_per_waypoint,
-                                 "keep_trajectory": args.record and i == 0 and r == 0})
+                    if t.key not in done:
+                        jobs.append(trial_job(t, pairs_by_obj, plans, args, keep_trajectory=args.record and i == 0 and r == 0))
     print(f"{len(done)} trials done, {len(jobs)} to run", flush=True)
     with results_path.open("a") as f, tqdm(total=len(jobs), unit="trial") as bar:
         for row in _map(jobs, args.processes):
@@ -398,6 +393,9 @@ def cmd_eval(args: argparse.Namespace) -> int:
             bar.update(1)
     rows = [json.loads(line) for line in results_path.read_text().splitlines() if line.strip()]
     rows = [r for r in rows if r["object"] in objects and r["condition"] in conds]
+    if args.record:
+        for path in record_planner_successes(rows, pairs_by_obj, plans, args, out):
+            print(f"recorded {path}", flush=True)
     summary = summarise(rows)
     with (out / "results.csv").open("w", newline="") as f:
         w = csv.DictWriter(f, fieldnames=list(summary[0]) if summary else ["object"])
@@ -410,6 +408,37 @@ def cmd_eval(args: argparse.Namespace) -> int:
     figure(summary, out / "fig6.png")
     print(md)
     return 0
+
+
+def trial_job(t: Trial, pairs_by_obj: dict, plans: dict, args: argparse.Namespace, keep_trajectory: bool = False) -> dict:
+    """Everything a worker needs to run trial ``t`` (plain data: it goes to another process)."""
+    start, goal = pairs_by_obj[t.object][t.pair]
+    p = plans[f"{t.condition}/{t.object}"][t.pair] if t.condition != "c3" else {"found": False, "waypoints": [goal.to_dict()]}
+    return {"key": t.key, **asdict(t), "start": start.to_dict(), "goal": goal.to_dict(),
+            "waypoints": p["waypoints"], "plan_found": bool(p["found"]),
+            "friction_scale": friction_scale(t.object, t.pair, t.repeat, args.seed),
+            "sim_seed": args.seed * REPEAT_SEED_STRIDE + t.repeat,
+            "steps_per_waypoint": args.steps_per_waypoint, "keep_trajectory": keep_trajectory}
+
+
+def record_planner_successes(rows: list[dict], pairs_by_obj: dict, plans: dict, args: argparse.Namespace, out: Path) -> list[Path]:
+    """Fig. 7: per object, the first successful trial of a planner condition along a found path
+    is simulated again (deterministic: same seeds and friction) with its trajectory kept and
+    recorded as ``trial_<object>_<condition>_success.rrd`` (skipped when it exists)."""
+    written = []
+    for obj in pairs_by_obj:
+        hit = next((r for r in sorted(rows, key=lambda r: (r["condition"], r["pair"], r["repeat"]))
+                    if r["object"] == obj and r["condition"] != "c3" and r["plan_found"] and r["success"]), None)
+        if hit is None:
+            continue
+        path = out / f"trial_{obj}_{hit['condition']}_success.rrd"
+        if path.exists():
+            continue
+        job = trial_job(Trial(obj, hit["pair"], hit["repeat"], hit["condition"]), pairs_by_obj, plans, args, keep_trajectory=True)
+        row = _run_trial(job)
+        record_trial(row, job["waypoints"], path)
+        written.append(path)
+    return written
 
 
 def _map(jobs: list[dict], processes: int):
