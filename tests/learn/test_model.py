@@ -21,7 +21,7 @@ from rg_planner.learn.symmetry import augment_pair, symmetry_group
 
 from ._clouds import box_surface
 
-SMALL = ModelConfig(n_points=64, point_widths=(16, 32, 32), head_widths=(16, 8))
+SMALL = ModelConfig(n_points=64, point_widths=(16, 32, 32), head_widths=(16, 8), dropout=0.0)  # deterministic in train mode
 
 
 def _inputs(n=12, p=64, seed=0):
@@ -44,7 +44,7 @@ def _warm(model, cloud, s, g, steps=3):
     model.eval()
 
 
-@pytest.mark.parametrize("cfg", [SMALL, ModelConfig(n_points=64, pooling="mean", pose_features=False)])
+@pytest.mark.parametrize("cfg", [SMALL, ModelConfig(n_points=64, pooling="mean", pose_features=False, dropout=0.0)])
 def test_probabilities_and_point_order_invariance(cfg):
     torch.manual_seed(0)
     model = ReachabilityNet(cfg)

@@ -36,6 +36,13 @@ CPU. Clouds are resampled to ``n_points`` by farthest-point sampling (determinis
 the point farthest from the centroid, so it does not depend on the order of the points); training
 uses the same sampler from random starts, plus plain random subsets (``cloud_bank``), so both an
 FPS cloud and a cloud a caller subsampled at random are inputs of the training distribution.
+
+Regularisation (``dropout=0.5`` in the head, with weight decay 5e-4 and selection on the mean
+per-object validation AUC in ``train.py``; the authors had none): with a few thousand pairs the
+unregularised network fits its training set within ~20 epochs while its *within-object*
+validation AUC stays where an almost untrained network already is (0.79 after one epoch, 2 766
+training pairs); dropout 0.3 / 0.5 with weight decay 1e-4 / 5e-4 raised it to 0.820 / 0.824 on
+the same split (runs of 2026-12-13, noted in issue 5).
 """
 
 from __future__ import annotations
@@ -76,7 +83,8 @@ class ModelConfig:
     head_widths: tuple[int, ...] = (128, 64)
     pooling: str = "meanmax"
     pose_features: bool = True
-    dropout: float = 0.0
+    dropout: float = 0.5
+    """Dropout after each hidden head layer (see the module docstring: regularisation)."""
 
     def __post_init__(self) -> None:
         if self.pooling not in POOLING:
@@ -89,7 +97,7 @@ class ModelConfig:
     @staticmethod
     def paper() -> ModelConfig:
         """The authors' network: 1024 points, mean pooling, no pose features."""
-        return ModelConfig(n_points=1024, pooling="mean", pose_features=False)
+        return ModelConfig(n_points=1024, pooling="mean", pose_features=False, dropout=0.0)
 
     def to_dict(self) -> dict[str, Any]:
         d = asdict(self)

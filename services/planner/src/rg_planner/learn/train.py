@@ -165,9 +165,9 @@ class TrainConfig:
     """Batches per epoch (default: as many as the training rows fill)."""
     batch_size: int = 256
     lr: float = 1e-3
-    weight_decay: float = 0.0
-    patience: int = 8
-    """Stop after this many epochs without a better validation AUC."""
+    weight_decay: float = 5e-4
+    patience: int = 20
+    """Stop after this many epochs without a better validation selection score."""
     min_delta: float = 1e-4
     val_fraction: float = 0.1
     seed: int = 0
@@ -178,7 +178,7 @@ class TrainConfig:
     """FPS subsets (random starts) drawn from each cloud sample for training."""
     max_time_s: float | None = None
     """Stop (after the current epoch) once training has run this long."""
-    select: str = "auc"
+    select: str = "object_auc"
     """Model selection / early stopping on ``auc`` (pooled validation ROC AUC) or ``object_auc``
     (the mean of the per-object AUCs: how well pairs are ranked *within* an object, which is
     what the planner needs; a pooled AUC also rewards knowing that the cube is easier than the
