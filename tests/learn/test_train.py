@@ -125,6 +125,14 @@ def test_pipeline_learns_a_known_rule(tmp_path):
     p = scorer.score("rectangular", s, g)
     print("pipeline test AUC", roc_auc(label, p))
     assert roc_auc(label, p) > 0.8
+    # the shipped scores are corrected to the data's positive rate, and the model file carries it
+    pc = card["prior_correction"]
+    assert scorer.prior is not None and scorer.prior.offsets == pc["offsets"]
+    raw = registry.load_scorer(str(out), use_prior=False,
+                               cloud_provider=lambda name: np.load(clouds / f"{name}.npy")).score("rectangular", s, g)
+    lg = lambda x: np.log(x / (1 - x))  # noqa: E731
+    ok = (raw > 1e-6) & (raw < 1 - 1e-6)
+    np.testing.assert_allclose((lg(p) - lg(raw))[ok], pc["offsets"]["rectangular"], atol=1e-5)
 
 
 def test_resume_continues_and_refuses_other_settings(tmp_path):

@@ -179,11 +179,26 @@ class SerializedScorer:
         self.inner = inner
         self._lock = threading.Lock()
 
-    def score(self, cloud: Any, starts: np.ndarray, goals: np.ndarray) -> np.ndarray:
+    def score(self, cloud: Any, starts: np.ndarray, goals: np.ndarray, **kw: Any) -> np.ndarray:
         with self._lock:
-            return self.inner.score(cloud, starts, goals)
+            return self.inner.score(cloud, starts, goals, **kw)
 
     def __getattr__(self, name: str) -> Any:  # n_points, prepare, name, meta ...
+        return getattr(self.inner, name)
+
+
+class ForObject:
+    """A scorer that scores an array cloud as the known object ``name`` (a learned model's prior
+    correction is per object: ``learn/prior.py``); same interface."""
+
+    def __init__(self, inner: Any, name: str):
+        self.inner = inner
+        self.object_name = name
+
+    def score(self, cloud: Any, starts: np.ndarray, goals: np.ndarray) -> np.ndarray:
+        return self.inner.score(cloud, starts, goals, prior_object=self.object_name)
+
+    def __getattr__(self, name: str) -> Any:
         return getattr(self.inner, name)
 
 
@@ -317,7 +332,10 @@ class ScorerProvider:
         if name not in OBJECTS:
             raise MessageError(f"unknown object {name!r}; known: {', '.join(OBJECT_NAMES)}", "unknown_value")
         model = self.model_for_object(name)
-        return Scoring(self.models[model], self.object_cloud(name, self.known_cloud_points(model)), self.label(model))
+        scorer = self.models[model]
+        if getattr(scorer, "accepts_prior_object", False):
+            scorer = ForObject(scorer, name)
+        return Scoring(scorer, self.object_cloud(name, self.known_cloud_points(model)), self.label(model))
 
     def for_points(self, points: np.ndarray, seed: int) -> Scoring:
         if self.default_model is None:

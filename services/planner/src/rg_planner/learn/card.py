@@ -256,6 +256,12 @@ def model_section(name: str, side: dict[str, Any] | None, folder: Path, limits: 
                f"of {s.get('batch_size')}, symmetry augmentation {'on' if s.get('augment') else 'off'}, clouds "
                f"{s.get('cloud_samples')} samples x {s.get('cloud_copies')} subsets ({side.get('cloud_source', 'sim')}); "
                f"{side.get('code_version')}; created {side.get('created_utc')}")
+    pc = side.get("prior_correction")
+    if pc:
+        rates = "; ".join(f"{o} {100 * pc['natural_rate'][o]:.1f} % (batches {100 * pc['batch_rate'][o]:.1f} %, "
+                          f"logit {pc['offsets'][o]:+.2f})" for o in sorted(pc["offsets"]))
+        out.append(f"- **Prior correction** (`prior.py`): positive rate of the sampled training pairs per object: {rates}; "
+                   f"other clouds logit {pc['default']:+.2f}")
     out += ["", f"Validation ({num(m.get('n'))} pairs, {num(m.get('positives'))} reached): ROC AUC **{num(m.get('auc'))}**", ""]
     out += _metrics_table(m) + [""]
     if m.get("per_object"):
@@ -328,7 +334,9 @@ def render_card(folder: str | Path) -> str:
         "Written by `python -m rg_planner.learn.card` from the sidecars (`NAME.json`, from `train.py` / `train_all.py`) "
         "and the fresh-pair results (`NAME.fresh.json`, from `fresh.py`) in this folder; do not edit by hand.",
         "The planner loads `unified` by default (`--scorer learned --model unified`); `--model-per-object` uses an "
-        "object's own model where there is one. Scores are probabilities under a class-balanced prior; an edge is "
+        "object's own model where there is one. Scores are probabilities under each object's own positive rate "
+        "(the network's class-balanced output with the label-shift correction of `learn/prior.py`, when the sidecar "
+        "records one; older models: under the class-balanced prior); an edge is "
         f"reachable above the planner's threshold {PLANNER_THRESHOLD}.",
         "",
         f"Folder: {len(files)} files, {size(total)} in total (this card not counted; limit {size(MAX_FOLDER_BYTES)}).",

@@ -334,12 +334,19 @@ class LearnedScorer:
     cloud_provider: Callable[[str], np.ndarray] = _default_cloud_provider
     name: str = ""
     meta: dict[str, Any] = field(default_factory=dict)
+    use_prior: bool = True
+    """Apply the model's prior correction (``prior.py``; in ``meta`` when training recorded one)."""
+    accepts_prior_object = True
+    """``score`` takes ``prior_object`` (for callers that pass an array cloud of a known object)."""
     _cache: OrderedDict = field(default_factory=OrderedDict, init=False, repr=False)
 
     def __post_init__(self) -> None:
+        from rg_planner.learn.prior import PriorCorrection
+
         self.model.to(self.device).eval()
         if self.batch_size < 1:
             raise ValueError("batch_size must be positive")
+        self.prior = PriorCorrection.from_dict(self.meta.get("prior_correction")) if self.use_prior else None
 
     @property
     def n_points(self) -> int:
@@ -365,7 +372,9 @@ class LearnedScorer:
             self._cache.popitem(last=False)
         return t
 
-    def score(self, cloud: Any, starts: np.ndarray, goals: np.ndarray) -> np.ndarray:
+    def score(self, cloud: Any, starts: np.ndarray, goals: np.ndarray, prior_object: str | None = None) -> np.ndarray:
+        """Probabilities; with a prior correction, that of ``prior_object`` (default: the cloud's
+        name when it is one, else the correction for clouds of no known object)."""
         starts = np.ascontiguousarray(starts, dtype=float)
         goals = np.ascontiguousarray(goals, dtype=float)
         if starts.ndim != 2 or starts.shape[1] != 7 or starts.shape != goals.shape:
@@ -383,4 +392,6 @@ class LearnedScorer:
             for i in range(0, n, self.batch_size):
                 p = self.model.probability(pts, s_all[i:i + self.batch_size], g_all[i:i + self.batch_size])
                 out[i:i + self.batch_size] = p.double().cpu().numpy()
+        if self.prior is not None:
+            out = self.prior.apply(out, self.prior.offset(prior_object or (cloud if isinstance(cloud, str) else None)))
         return np.clip(out, 0.0, 1.0)

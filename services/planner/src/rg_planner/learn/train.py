@@ -10,7 +10,11 @@
 * **Batches**: class-balanced (half positives, half negatives, each drawn uniformly), every row
   rotated by a random element of its object's symmetry group (``symmetry.py``) and paired with one
   of several FPS subsets of one of several cloud samples (``--cloud-samples`` x ``--cloud-copies``).
-  The network thus learns a balanced prior: the planner's 0.75 threshold applies to it.
+  The network thus learns a balanced prior (corrected afterwards, below).
+* **Reported probabilities**: the network's output is corrected from the batches' class prior
+  to the data's own positive rate per object (``prior.py``, Bayes' rule for label shift, no free
+  parameter); validation metrics, the saved model and the planner's scores all use the
+  corrected probability, so the planner's 0.75 means a 75 % chance of reaching the goal.
 * **Loss / optimiser**: BCE on logits, Adam. ``--lr 1e-3`` (ours; the authors' 1e-5 over ~10^6
   GPU steps is far too slow for a CPU run; Adam at 1e-3 with batch norm trains this size of
   network stably).
@@ -45,7 +49,8 @@ import numpy as np
 import torch
 from torch import nn
 
-from rg_planner.learn.dataset import Dataset, PairTable, code_version, read_dataset
+from rg_planner.learn import prior
+from rg_planner.learn.dataset import SOURCE_SAMPLED, Dataset, PairTable, code_version, read_dataset
 from rg_planner.learn.model import (
     ModelConfig,
     ReachabilityNet,
@@ -372,6 +377,9 @@ def train(
     train_rows, val_rows = split_by_group(groups, cfg.val_fraction, cfg.seed)
     if len(val_rows) == 0:
         raise ValueError("too little data for a validation split")
+    # scores are reported (and shipped) under the data's own class rates, not the batches' (prior.py)
+    correction = prior.from_training_rows(table.object[train_rows], table.label[train_rows],
+                                          table.source[train_rows] == SOURCE_SAMPLED)
     rng = np.random.default_rng(cfg.seed)
     torch.manual_seed(cfg.seed)
     banks = build_cloud_banks(objects, cloud_source, cfg, rng)
@@ -416,6 +424,7 @@ def train(
             "epochs_run": state["epoch"],
             "train_time_s": state["elapsed_s"],
             "metrics": state["best_metrics"],
+            "prior_correction": correction.to_dict(),
             "data": summary,
             "settings": cfg.to_dict(),
             "history": state["history"],
@@ -444,7 +453,7 @@ def train(
             value = loss.item()
             total += value
             bar.set_postfix(loss=f"{value:.3f}")
-        probs = predict(model, table, val_rows, banks, dev)
+        probs = correction.apply_rows(predict(model, table, val_rows, banks, dev), table.object[val_rows])
         metrics = evaluate(table.label[val_rows], probs, table.object[val_rows])
         now = time.monotonic()
         state["elapsed_s"] += now - last_time
@@ -459,7 +468,7 @@ def train(
         if improved:
             state.update(best_auc=auc, best_epoch=epoch, since_best=0, best_metrics=metrics)
             save_model(out, model, {"name": out.stem, "target": target, "objects": objects, "metrics": _json_safe(metrics),
-                                    "epoch": epoch})
+                                    "epoch": epoch, "prior_correction": correction.to_dict()})
             out.with_suffix(SIDECAR_SUFFIX).write_text(json.dumps(sidecar(), indent=2) + "\n")
         else:
             state["since_best"] += 1

@@ -1,0 +1,104 @@
+"""From the class-balanced network's output to a probability under the data's own class rates.
+
+Training draws class-balanced batches (``train.BalancedBatches``: positives and negatives
+equally often, each uniformly over the training rows), so for object ``o`` the network learns
+the posterior under a *batch prior* ``b_o``, the share of ``o``'s rows among the drawn positives
+relative to its drawn negatives:
+
+    b_o = (P_o / P) / (P_o / P + N_o / N)
+
+(``P_o``, ``N_o``: the object's positive and negative training rows; ``P``, ``N``: all of them).
+The planner wants the probability that the controller reaches the goal for a pair drawn the way
+pairs are drawn, whose positive rate is the *natural* rate ``pi_o`` of the object's sampled
+(not rebalanced) training rows. Label shift changes only the prior, so by Bayes' rule
+
+    logit p_natural = logit p_network + logit(pi_o) - logit(b_o)
+
+(Saerens et al. 2002, "Adjusting the outputs of a classifier to new a priori probabilities").
+A cloud of no known object (e.g. the unseen test object) gets the pooled correction
+``logit(pi) - logit(1/2)``. The correction has no free parameter: it is computed from counts
+of the training rows, before training, and does not change how pairs of one object rank (the
+within-object ROC AUC); it moves every score of an object by the same logit offset, so the
+planner's threshold 0.75 means a 75 % chance of success.
+"""
+
+from __future__ import annotations
+
+import math
+from collections.abc import Iterable
+from dataclasses import dataclass, field
+from typing import Any
+
+import numpy as np
+
+EPS_RATE = 1e-3
+"""Rates are clipped to [EPS_RATE, 1 - EPS_RATE] (an object with no positive yet)."""
+
+
+def logit(p: float) -> float:
+    p = min(max(float(p), EPS_RATE), 1.0 - EPS_RATE)
+    return math.log(p / (1.0 - p))
+
+
+@dataclass(frozen=True)
+class PriorCorrection:
+    offsets: dict[str, float] = field(default_factory=dict)
+    """Object name -> logit offset."""
+    default: float = 0.0
+    """Offset for clouds of no known object."""
+    natural_rate: dict[str, float] = field(default_factory=dict)
+    batch_rate: dict[str, float] = field(default_factory=dict)
+
+    def offset(self, name: str | None) -> float:
+        return self.offsets.get(name, self.default) if name is not None else self.default
+
+    def apply(self, probs: np.ndarray, offset: float) -> np.ndarray:
+        p = np.clip(np.asarray(probs, dtype=float), 1e-12, 1.0 - 1e-12)
+        return 1.0 / (1.0 + np.exp(-(np.log(p / (1.0 - p)) + offset)))
+
+    def apply_rows(self, probs: np.ndarray, objects: Iterable[str]) -> np.ndarray:
+        """Per-row correction by each row's object."""
+        objects = np.asarray(list(objects), dtype=object)
+        out = np.asarray(probs, dtype=float).copy()
+        for o in set(objects.tolist()):
+            sel = objects == o
+            out[sel] = self.apply(out[sel], self.offset(o))
+        return out
+
+    def to_dict(self) -> dict[str, Any]:
+        return {"kind": "label_shift", "offsets": dict(self.offsets), "default": self.default,
+                "natural_rate": dict(self.natural_rate), "batch_rate": dict(self.batch_rate)}
+
+    @staticmethod
+    def from_dict(d: dict[str, Any] | None) -> PriorCorrection | None:
+        if not d:
+            return None
+        if d.get("kind") != "label_shift":
+            raise ValueError(f"unknown prior correction {d.get('kind')!r}")
+        return PriorCorrection({k: float(v) for k, v in d["offsets"].items()}, float(d["default"]),
+                               dict(d.get("natural_rate", {})), dict(d.get("batch_rate", {})))
+
+
+def from_training_rows(objects: np.ndarray, labels: np.ndarray, sampled: np.ndarray) -> PriorCorrection:
+    """The correction for a network trained with class-balanced batches on these rows.
+
+    ``objects``, ``labels``: the training rows; ``sampled``: True for rows of the sampling
+    distribution (not rebalanced copies), which give the natural rates."""
+    objects = np.asarray(objects, dtype=object)
+    labels = np.asarray(labels).astype(bool)
+    sampled = np.asarray(sampled, dtype=bool)
+    n_pos, n_neg = int(labels.sum()), int((~labels).sum())
+    if n_pos == 0 or n_neg == 0:
+        raise ValueError("class-balanced training needs positive and negative rows")
+    offsets, natural, batch = {}, {}, {}
+    for o in sorted(set(objects.tolist())):
+        m = objects == o
+        pos_share = labels[m].sum() / n_pos
+        neg_share = (~labels[m]).sum() / n_neg
+        b = pos_share / (pos_share + neg_share)
+        nat_rows = m & sampled
+        pi = labels[nat_rows].mean() if nat_rows.any() else labels[m].mean()
+        natural[o], batch[o] = float(pi), float(b)
+        offsets[o] = logit(pi) - logit(b)
+    pooled = labels[sampled].mean() if sampled.any() else labels.mean()
+    return PriorCorrection(offsets, logit(pooled) - logit(0.5), natural, batch)
