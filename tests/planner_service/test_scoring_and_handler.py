@@ -132,10 +132,11 @@ class FakeLearned:
 def fake_registry(available: list[str], n_points: int = 512, fail: str | None = None):
     loaded: dict[str, FakeLearned] = {}
 
-    def load_scorer(name):
+    def load_scorer(name, **kw):
         if name == fail:
             raise OSError("checkpoint truncated")
         loaded[name] = FakeLearned(name, n_points)
+        loaded[name].load_kwargs = kw
         return loaded[name]
 
     reg = types.SimpleNamespace(available_models=lambda: list(available), load_scorer=load_scorer, loaded=loaded)
@@ -150,6 +151,14 @@ def test_learned_unified_model_serves_everything():
     assert s.model == "learned:unified" and s.cloud.shape == (512, 3)
     p = prov.for_points(np.array(ellipsoid_cloud(3000)), seed=1)
     assert p.model == "learned:unified" and p.cloud.shape == (512, 3)
+
+
+def test_balanced_scores_load_the_models_without_prior_correction():
+    reg = fake_registry(["unified"])
+    ScorerProvider.learned(registry=reg)
+    assert reg.loaded["unified"].load_kwargs == {}
+    ScorerProvider.learned(registry=reg, balanced_scores=True)
+    assert reg.loaded["unified"].load_kwargs == {"use_prior": False}
 
 
 def test_learned_per_object_models():

@@ -217,6 +217,9 @@ def add_args(p: argparse.ArgumentParser) -> None:
                    help="reachability classifier: the trained PointNet model, or a synthetic threshold rule for "
                         "tests and running without a model (default: %(default)s)")
     g.add_argument("--model", default=UNIFIED_MODEL, help="learned model name (default: %(default)s)")
+    g.add_argument("--balanced-scores", action="store_true",
+                   help="score with the network's class-balanced output, without the model's per-object prior "
+                        "correction (the authors' semantics; default: corrected probabilities)")
     g.add_argument("--model-per-object", action="store_true",
                    help="use each known object's own model where one is shipped (others and point clouds: --model)")
     g.add_argument("--synthetic-max-rot-deg", type=float, default=math.degrees(SYNTHETIC_MAX_ROT_RAD),
@@ -254,4 +257,4 @@ def provider_from_args(args: argparse.Namespace) -> ScorerProvider:
         log.warning("SYNTHETIC scorer: an edge is reachable iff it turns less than %.1f deg and moves less than %.4f m; "
                     "this is not the learned classifier", args.synthetic_max_rot_deg, args.synthetic_max_pos_m)
         return ScorerProvider.synthetic(math.radians(args.synthetic_max_rot_deg), args.synthetic_max_pos_m)
-    return ScorerProvider.learned(args.model, per_object=args.model_per_object)
+    return ScorerProvider.learned(args.model, per_object=args.model_per_object, balanced_scores=args.balanced_scores)

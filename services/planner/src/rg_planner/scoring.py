@@ -252,8 +252,10 @@ class ScorerProvider:
 
     @classmethod
     def learned(cls, model: str = UNIFIED_MODEL, per_object: bool = False, registry: Any = None,
-                cloud_for_object: CloudForObject | None = None) -> ScorerProvider:
-        """Load the learned classifier(s); ``registry`` defaults to ``rg_planner.learn.registry``."""
+                cloud_for_object: CloudForObject | None = None, balanced_scores: bool = False) -> ScorerProvider:
+        """Load the learned classifier(s); ``registry`` defaults to ``rg_planner.learn.registry``.
+        ``balanced_scores``: the network's class-balanced output, without the models' prior
+        correction (as the authors' planner used it)."""
         hint = "pass --scorer synthetic to run with the synthetic threshold scorer instead"
         if registry is None:
             try:
@@ -275,7 +277,8 @@ class ScorerProvider:
         models: dict[str, Scorer] = {}
         for name in wanted:
             try:
-                models[name] = SerializedScorer(registry.load_scorer(name))
+                kw = {"use_prior": False} if balanced_scores else {}
+                models[name] = SerializedScorer(registry.load_scorer(name, **kw))
             except Exception as e:  # noqa: BLE001 - any load failure is a start-up error with a hint
                 raise ProviderError(f"cannot load model {name!r}: {type(e).__name__}: {e}; {hint}") from None
         default = model if model in models else None
