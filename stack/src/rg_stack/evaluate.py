@@ -132,13 +132,16 @@ def check_resumable(out: Path, settings: dict, plans: dict) -> str | None:
         cond, obj = key.split("/", 1)
         if paths[0].get("model_sha256") != model_sha256(condition_model(obj, cond)):
             return f"the {cond} plans for {obj} in {out / 'plans.json'} were made with another {paths[0].get('model')!r} model"
+        if bool(paths[0].get("balanced_scores", False)) != settings["balanced_scores"]:
+            return f"the {cond} plans for {obj} were made with balanced_scores={paths[0].get('balanced_scores', False)}"
         if paths[0].get("timeout_s") != settings["plan_timeout_s"]:
             return f"the {cond} plans for {obj} were made with a {paths[0].get('timeout_s')} s planning budget"
     return None
 
 
 def plan_paths(obj: str, pairs: list[tuple[Pose, Pose]], condition: str, timeout_s: float,
-               scorer=None, model: str | None = None, sha: str = "", processes: int = 1) -> list[dict]:
+               scorer=None, model: str | None = None, sha: str = "", processes: int = 1,
+               balanced_scores: bool = False) -> list[dict]:
     """Waypoints (without the start) per pair for a planner condition, planned in ``processes``
     worker processes (one torch thread and one copy of the model each). ``scorer``: injected
     instead of the condition's shipped model (in this process; for tests)."""
@@ -147,26 +150,27 @@ def plan_paths(obj: str, pairs: list[tuple[Pose, Pose]], condition: str, timeout
         model = condition_model(obj, condition)
         sha = model_sha256(model)
         if processes > 1 and len(jobs) > 1:
-            with mp.get_context("spawn").Pool(min(processes, len(jobs)), initializer=_init_planner, initargs=(model,)) as pool:
+            with mp.get_context("spawn").Pool(min(processes, len(jobs)), initializer=_init_planner,
+                                              initargs=(model, balanced_scores)) as pool:
                 results = pool.map(_plan_one, jobs, chunksize=1)
         else:
-            _init_planner(model)
+            _init_planner(model, balanced_scores)
             results = [_plan_one(j) for j in jobs]
     else:
         _PLANNER["scorer"] = scorer
         results = [_plan_one(j) for j in jobs]
-    return [{"model": model, "model_sha256": sha, **r} for r in results]
+    return [{"model": model, "model_sha256": sha, "balanced_scores": balanced_scores, **r} for r in results]
 
 
 _PLANNER: dict = {}
 
 
-def _init_planner(model: str) -> None:
+def _init_planner(model: str, balanced_scores: bool = False) -> None:
     import torch
     from rg_planner.learn.registry import load_scorer
 
     torch.set_num_threads(1)
-    _PLANNER["scorer"] = load_scorer(model)
+    _PLANNER["scorer"] = load_scorer(model, use_prior=not balanced_scores)
 
 
 def _plan_one(job: tuple) -> dict:
@@ -326,6 +330,9 @@ def register(sub) -> None:
     e.add_argument("--plan-timeout-s", type=float, default=30.0,
                    help="planning budget per pair (default: %(default)s s; pairs are planned in parallel over --processes)")
     e.add_argument("--seed", type=int, default=0)
+    e.add_argument("--balanced-scores", action="store_true",
+                   help="plan with the classifiers' class-balanced output (the authors' semantics) instead of the "
+                        "prior-corrected probabilities")
     e.add_argument("--processes", type=int, default=2)
     e.add_argument("--record", action=argparse.BooleanOptionalAction, default=True, help="Rerun recordings of pair 0 (default: on)")
     e.add_argument("--quick", action="store_true", help="CI size: cube and prism_w_handle, 1 pair, 1 repeat, 150 steps")
@@ -347,7 +354,7 @@ def cmd_eval(args: argparse.Namespace) -> int:
     out = Path(args.out)
     out.mkdir(parents=True, exist_ok=True)
     settings = {k: getattr(args, k) for k in ("objects", "conditions", "pairs", "repeats", "steps_per_waypoint",
-                                              "plan_timeout_s", "seed", "quick")}
+                                              "plan_timeout_s", "seed", "quick", "balanced_scores")}
     settings["friction_range"] = FRICTION_RANGE
     plans_path = out / "plans.json"
     plans = json.loads(plans_path.read_text()) if plans_path.exists() else {}
@@ -366,7 +373,8 @@ def cmd_eval(args: argparse.Namespace) -> int:
             if c == "c3" or f"{c}/{obj}" in plans:
                 continue
             print(f"planning {obj} ({CONDITION_NAMES[c]}) ...", flush=True)
-            plans[f"{c}/{obj}"] = plan_paths(obj, pairs_by_obj[obj], c, args.plan_timeout_s, processes=args.processes)
+            plans[f"{c}/{obj}"] = plan_paths(obj, pairs_by_obj[obj], c, args.plan_timeout_s, processes=args.processes,
+                                             balanced_scores=args.balanced_scores)
             plans_path.write_text(json.dumps(plans))
     results_path = out / "results.jsonl"
     done = set()
@@ -403,8 +411,9 @@ def cmd_eval(args: argparse.Namespace) -> int:
         w.writerows(summary)
     md = markdown(summary, settings, rows)
     (out / "summary.md").write_text(md)
-    (out / "settings.json").write_text(json.dumps({**settings, "command": "rg eval " + " ".join(
-        f"--{k.replace('_', '-')} {v}" for k, v in settings.items() if k not in ("quick", "friction_range"))}, indent=1))
+    flags = [f"--{k.replace('_', '-')}" + ("" if isinstance(v, bool) else f" {v}") for k, v in settings.items()
+             if k not in ("quick", "friction_range") and v is not False]
+    (out / "settings.json").write_text(json.dumps({**settings, "command": "rg eval " + " ".join(flags)}, indent=1))
     figure(summary, out / "fig6.png")
     print(md)
     return 0
