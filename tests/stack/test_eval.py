@@ -81,3 +81,15 @@ def test_a_planner_success_is_simulated_again_and_recorded_with_its_waypoints(tm
     assert {"/waypoints", "/object", "/trajectory"} <= paths, paths
     # already there: not simulated again
     assert record_planner_successes(rows, {"cube": [(start, goal)]}, plans, args, tmp_path) == []
+
+
+def test_plans_made_with_other_score_semantics_are_not_resumed(tmp_path):
+    from rg_stack.evaluate import check_resumable, model_sha256
+
+    plans = {"c2/cube": [{"model": "unified", "model_sha256": model_sha256("unified"), "balanced_scores": False,
+                          "timeout_s": 30.0}]}
+    settings = {"pairs": 5, "repeats": 5, "steps_per_waypoint": 600, "seed": 0, "quick": False,
+                "plan_timeout_s": 30.0, "balanced_scores": False}
+    assert check_resumable(tmp_path, settings, plans) is None
+    assert "balanced_scores" in check_resumable(tmp_path, {**settings, "balanced_scores": True}, plans)
+    assert "30.0 s planning budget" in check_resumable(tmp_path, {**settings, "plan_timeout_s": 10.0}, plans)
