@@ -111,11 +111,10 @@ def condition_model(obj: str, condition: str) -> str:
 
 
 def model_sha256(model: str) -> str:
-    import hashlib
-
+    from rg_planner.learn.card import file_sha256
     from rg_planner.learn.registry import model_path
 
-    return hashlib.sha256(model_path(model).read_bytes()).hexdigest()
+    return file_sha256(model_path(model))
 
 
 def check_resumable(out: Path, settings: dict, plans: dict) -> str | None:
@@ -435,8 +434,9 @@ def record_planner_successes(rows: list[dict], pairs_by_obj: dict, plans: dict, 
     is simulated again (deterministic: same seeds and friction) with its trajectory kept and
     recorded as ``trial_<object>_<condition>_success.rrd`` (skipped when it exists)."""
     written = []
+    ordered = sorted(rows, key=lambda r: (r["condition"], r["pair"], r["repeat"]))
     for obj in pairs_by_obj:
-        hit = next((r for r in sorted(rows, key=lambda r: (r["condition"], r["pair"], r["repeat"]))
+        hit = next((r for r in ordered
                     if r["object"] == obj and r["condition"] != "c3" and r["plan_found"] and r["success"]), None)
         if hit is None:
             continue

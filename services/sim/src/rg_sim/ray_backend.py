@@ -24,18 +24,18 @@ LOCAL = "local"
 
 
 class EpisodeWorker:
-    """A Ray actor's state: one simulator and the policy factory."""
+    """A Ray actor: the process-pool worker's state (``batch._init_worker``: one simulator and
+    the policy factory) in the actor's own process, and its episode runner."""
 
     def __init__(self, timestep_s: float, control_period_s: float, policy_factory) -> None:
-        from .sim import HandSim
+        from .batch import _init_worker
 
-        self.sim = HandSim("cube", timestep_s=timestep_s, control_period_s=control_period_s)
-        self.factory = policy_factory
+        _init_worker(timestep_s, control_period_s, policy_factory)
 
     def run(self, spec):
-        from .batch import run_episode
+        from .batch import _run_one
 
-        return run_episode(self.sim, spec, self.factory(spec))
+        return _run_one(spec)
 
 
 def connect(address: str, processes: int) -> None:

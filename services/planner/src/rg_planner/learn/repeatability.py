@@ -22,6 +22,7 @@ from __future__ import annotations
 import argparse
 import json
 import sys
+from collections import Counter
 from collections.abc import Callable, Sequence
 from datetime import UTC, datetime
 from pathlib import Path
@@ -29,7 +30,7 @@ from typing import Any
 
 import numpy as np
 
-from rg_planner.learn.datagen import DEFAULT_STEPS, REACHED, sim_runner
+from rg_planner.learn.datagen import DEFAULT_STEPS, sim_runner
 from rg_planner.learn.sampling import PairSamplingConfig, sample_pairs, shard_rng
 
 DEFAULT_SEED = 777
@@ -75,15 +76,8 @@ def measure(object_name: str, pairs: int, repeats: int, seed: int, processes: in
     out = summarize(reached[~regrasp_failed])
     out["grasp_failures"] = int((~keep).sum())
     out["dropped_regrasp_failures"] = int(regrasp_failed.sum())
-    out["reasons_first_repeat"] = _count(o.reason for o, k in zip(first, keep) if k)
+    out["reasons_first_repeat"] = dict(sorted(Counter(o.reason for o, k in zip(first, keep) if k).items()))
     return out
-
-
-def _count(values) -> dict[str, int]:
-    c: dict[str, int] = {}
-    for v in values:
-        c[v] = c.get(v, 0) + 1
-    return dict(sorted(c.items()))
 
 
 def main(argv: Sequence[str] | None = None) -> int:

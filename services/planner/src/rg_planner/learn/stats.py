@@ -17,6 +17,7 @@ from __future__ import annotations
 import argparse
 import json
 import sys
+from collections import Counter
 from pathlib import Path
 from typing import Any
 
@@ -35,10 +36,7 @@ def object_stats(ds: Dataset, obj: str) -> dict[str, Any]:
     sampled = m & (t.source == SOURCE_SAMPLED)
     rebal = m & (t.source == SOURCE_REBALANCED)
     metas = [x for x in ds.metas if x.object == obj]
-    reasons: dict[str, int] = {}
-    if t.reason is not None:
-        for r in t.reason[sampled]:
-            reasons[str(r)] = reasons.get(str(r), 0) + 1
+    reasons = Counter(str(r) for r in t.reason[sampled]) if t.reason is not None else Counter()
     return {
         "shards": len(metas),
         "pairs": int(m.sum()),

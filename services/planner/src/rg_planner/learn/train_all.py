@@ -27,7 +27,6 @@ then write the model card.
 from __future__ import annotations
 
 import argparse
-import hashlib
 import json
 import os
 import shlex
@@ -38,6 +37,8 @@ from dataclasses import replace
 from multiprocessing import get_context
 from pathlib import Path
 from typing import Any
+
+from rg_planner.learn.card import file_sha256
 
 UNIFIED = "unified"
 OBJECT_MODELS = ("cube", "cube_w_opening", "mug", "rectangular")
@@ -50,14 +51,6 @@ MODEL_SUFFIX = ".pt"
 
 
 # ------------------------------------------------------------------------ helpers
-def file_sha256(path: str | os.PathLike) -> str:
-    h = hashlib.sha256()
-    with open(path, "rb") as fh:
-        for block in iter(lambda: fh.read(1 << 20), b""):
-            h.update(block)
-    return h.hexdigest()
-
-
 def repo_relative(path: str | os.PathLike) -> str:
     """``path`` relative to the repository root when it lies inside it, else absolute."""
     p = Path(path).resolve()
