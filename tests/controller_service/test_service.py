@@ -13,14 +13,18 @@ import time
 
 import msgpack
 import pytest
-from rg_common import keys
-from rg_common.geometry import Pose
+from rg_common import codec, keys
+from rg_common.geometry import Pose, pose_errors
 from rg_common.messages import (
     ManipulateReply,
     ManipulateRequest,
+    PlanReply,
+    PlanRequest,
+    ProgressEvent,
     ResetReply,
     ResetRequest,
 )
+from rg_common.runtime import answer_query
 from rg_stack.clients import ServiceError, call
 
 from tests.controller_goals import ACCEPTANCE_GOALS
@@ -128,3 +132,65 @@ def _try_manipulate(s, goal, timeout_s) -> ManipulateReply | None:
                     ManipulateReply, timeout_s + 10)
     except ServiceError:
         return None
+
+
+BEYOND_REACH = Pose.of([0.04, 0.0, 0.0], [1, 0, 0, 0])
+"""Twice the workspace's half extent along x: the fingers cannot push the cube there."""
+
+
+def test_a_planned_waypoint_that_cannot_be_reached_is_passed_on_the_way_to_the_goal(stack):
+    """The test plays the planner (a real queryable on srv/plan) with a path through a waypoint
+    beyond the hand's reach: the controller gives it up (stuck or timed out), drives on to the
+    goal, reaches it, and reports the passed waypoint in its progress events."""
+    _, s, _ = stack
+    settled = _reset(s).pose
+    goal = GOALS["rot +z 90"]
+    asked: list[PlanRequest] = []
+
+    def plan(req: PlanRequest) -> PlanReply:
+        asked.append(req)
+        return PlanReply(True, (req.start, BEYOND_REACH, req.goal), (0.9, 0.9), 1, 3, 0.0)
+
+    events: list[ProgressEvent] = []
+    planner = s.declare_queryable(keys.srv_plan(), lambda q: answer_query(q, keys.srv_plan(), PlanRequest, plan))
+    progress = s.declare_subscriber(keys.event_manipulate(), lambda smp: events.append(
+        codec.decode(ProgressEvent, smp.payload.to_bytes())))
+    try:
+        reply = call(s, keys.srv_manipulate(), ManipulateRequest("cube", goal, use_planner=True, timeout_s=40.0),
+                     ManipulateReply, 60.0)
+    finally:
+        planner.undeclare()
+        progress.undeclare()
+    assert len(asked) == 1 and asked[0].object == "cube"
+    assert pose_errors(settled, asked[0].start)[0] < 0.005
+    assert reply.success, reply
+    assert reply.pos_error_m < 0.005 and reply.orientation_error < 0.05
+    assert len(reply.waypoints) == 3
+    assert wait_for(lambda: any(e.phase == "done" for e in events), 5.0), events
+    phases = [(e.phase, e.waypoint_index, e.detail) for e in events]
+    passed = [p for p in phases if p[0] == "passed"]
+    assert len(passed) == 1 and passed[0][1] == 1 and passed[0][2] in ("stuck", "timeout"), phases
+    assert phases[-1] == ("done", 2, "reached"), phases
+
+
+def test_without_a_plan_the_controller_drives_straight_to_the_goal(stack):
+    """A planner that finds nothing (found: false): the default service drives straight, as
+    condition 3 and ``rg eval`` do, and reports start and goal as the waypoints."""
+    _, s, _ = stack
+    settled = _reset(s).pose
+    goal = GOALS["+1 cm x"]
+
+    def plan(req: PlanRequest) -> PlanReply:
+        return PlanReply(False, (), (), 500, 1, 5.0)
+
+    planner = s.declare_queryable(keys.srv_plan(), lambda q: answer_query(q, keys.srv_plan(), PlanRequest, plan))
+    try:
+        reply = call(s, keys.srv_manipulate(), ManipulateRequest("cube", goal, use_planner=True, timeout_s=30.0),
+                     ManipulateReply, 45.0)
+    finally:
+        planner.undeclare()
+    assert reply.success, reply
+    assert reply.pos_error_m < 0.005 and reply.orientation_error < 0.05
+    assert len(reply.waypoints) == 2
+    assert pose_errors(settled, reply.waypoints[0])[0] < 0.005
+    assert reply.waypoints[1] == goal

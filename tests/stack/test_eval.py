@@ -74,7 +74,7 @@ def test_a_planner_success_is_simulated_again_and_recorded_with_its_waypoints(tm
     plans = {"c2/cube": plan_paths("cube", [(start, goal)], "c2", 3.0, scorer=ConstantScorer(1.0), model="const")}
     rows = [{"object": "cube", "condition": "c2", "pair": 0, "repeat": 0, "plan_found": True, "success": True},
             {"object": "cube", "condition": "c3", "pair": 0, "repeat": 0, "plan_found": False, "success": True}]
-    args = argparse.Namespace(seed=0, steps_per_waypoint=30)
+    args = argparse.Namespace(seed=0, steps_per_waypoint=30, on_waypoint_failure="next")
     written = record_planner_successes(rows, {"cube": [(start, goal)]}, plans, args, tmp_path)
     assert written == [tmp_path / "trial_cube_c2_success.rrd"]
     paths = {str(c.entity_path) for c in RrdReader(str(written[0])).stream().to_chunks()}
@@ -89,7 +89,23 @@ def test_plans_made_with_other_score_semantics_are_not_resumed(tmp_path):
     plans = {"c2/cube": [{"model": "unified", "model_sha256": model_sha256("unified"), "balanced_scores": False,
                           "timeout_s": 30.0}]}
     settings = {"pairs": 5, "repeats": 5, "steps_per_waypoint": 600, "seed": 0, "quick": False,
-                "plan_timeout_s": 30.0, "balanced_scores": False}
+                "plan_timeout_s": 30.0, "balanced_scores": False, "on_waypoint_failure": "next"}
     assert check_resumable(tmp_path, settings, plans) is None
     assert "balanced_scores" in check_resumable(tmp_path, {**settings, "balanced_scores": True}, plans)
     assert "30.0 s planning budget" in check_resumable(tmp_path, {**settings, "plan_timeout_s": 10.0}, plans)
+
+
+def test_trials_run_with_another_waypoint_failure_mode_are_not_resumed(tmp_path):
+    import json
+
+    from rg_stack.evaluate import check_resumable
+
+    settings = {"pairs": 5, "repeats": 5, "steps_per_waypoint": 600, "seed": 0, "quick": False,
+                "plan_timeout_s": 30.0, "balanced_scores": False, "on_waypoint_failure": "next"}
+    (tmp_path / "settings.json").write_text(json.dumps({**settings, "on_waypoint_failure": "goal"}))
+    assert "on_waypoint_failure='goal'" in check_resumable(tmp_path, settings, {})
+    # a folder from before the option existed ended trials at the first unreached waypoint
+    old = {k: v for k, v in settings.items() if k != "on_waypoint_failure"}
+    (tmp_path / "settings.json").write_text(json.dumps(old))
+    assert "on_waypoint_failure='stop'" in check_resumable(tmp_path, settings, {})
+    assert check_resumable(tmp_path, {**settings, "on_waypoint_failure": "stop"}, {}) is None

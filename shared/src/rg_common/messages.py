@@ -453,12 +453,13 @@ class ErrorReply(Message):
 # ------------------------------------------------------------------ project events
 @dataclass(frozen=True)
 class ProgressEvent(Message):
-    """Controller progress: one per waypoint reached and one at termination."""
+    """Controller progress: one per waypoint reached or passed, and one at termination."""
 
     KIND: ClassVar[str] = "ProgressEvent"
     stamp_s: float
     phase: str
-    """"start", "waypoint", "done"."""
+    """"start", "waypoint" (reached), "passed" (not reached, given up on the way to the goal;
+    ``detail`` says why), "done"."""
     waypoint_index: int
     waypoint_count: int
     pos_error_m: float

@@ -125,6 +125,10 @@ def check_resumable(out: Path, settings: dict, plans: dict) -> str | None:
         for k in ("pairs", "repeats", "steps_per_waypoint", "seed", "quick"):
             if k in old and old[k] != settings[k]:
                 return f"{path} was made with {k}={old[k]!r}, this run has {settings[k]!r}"
+        # folders from before the option existed stopped at the first unreached waypoint
+        if old.get("on_waypoint_failure", "stop") != settings["on_waypoint_failure"]:
+            return (f"{path} was made with on_waypoint_failure={old.get('on_waypoint_failure', 'stop')!r}, "
+                    f"this run has {settings['on_waypoint_failure']!r}")
     for key, paths in plans.items():
         if key.startswith("pairs/") or not paths:
             continue
@@ -193,6 +197,7 @@ _SIM: dict = {}
 
 def _run_trial(job: dict) -> dict:
     from rg_controller.core import ControllerConfig
+    from rg_controller.core.execution import ExecutionConfig
     from rg_controller.policy import WaypointPolicy
     from rg_sim.batch import EpisodeSpec, run_episode
     from rg_sim.sim import HandSim
@@ -209,7 +214,7 @@ def _run_trial(job: dict) -> dict:
         goal = Pose.of(job["goal"]["pos_m"], job["goal"]["quat_wxyz"])
         wps = tuple(Pose.of(w["pos_m"], w["quat_wxyz"]) for w in job["waypoints"])
         cfg = ControllerConfig(max_steps=job["steps_per_waypoint"])
-        policy = WaypointPolicy(wps, cfg)
+        policy = WaypointPolicy(wps, cfg, execution=ExecutionConfig(job["on_waypoint_failure"]))
         budget = job["steps_per_waypoint"] * len(wps) + 1
         traj = run_episode(sim, EpisodeSpec(job["object"], start, seed=job["sim_seed"], steps=budget), policy)
     finally:
@@ -219,6 +224,8 @@ def _run_trial(job: dict) -> dict:
     row = {k: job[k] for k in ("key", "object", "pair", "repeat", "condition", "friction_scale", "sim_seed", "plan_found")}
     row.update({"grasp_ok": traj.grasp_ok, "pos_error_m": e_p, "orientation_error": e_q, "steps": policy.total_steps,
                 "termination": policy.termination.value, "waypoints_reached": policy.reached_waypoints,
+                "waypoints_passed": policy.passed_waypoints,
+                "episodes": [[i, t.value, n] for i, t, n in policy.outcomes],
                 "waypoints": len(wps), "success": bool(e_p < 0.005 and e_q < 0.05), "final": final.to_dict()})
     if job.get("keep_trajectory"):
         row["trajectory"] = {"pos_m": traj.object_pos_m[::2].tolist(), "quat_wxyz": traj.object_quat_wxyz[::2].tolist(),
@@ -332,6 +339,9 @@ def register(sub) -> None:
     e.add_argument("--balanced-scores", action="store_true",
                    help="plan with the classifiers' class-balanced output (the authors' semantics) instead of the "
                         "prior-corrected probabilities")
+    e.add_argument("--on-waypoint-failure", choices=["next", "goal", "stop"], default="next",
+                   help="when an intermediate waypoint cannot be reached (stuck, timed out): go on to the next one, "
+                        "straight to the goal, or end the trial, as the controller service does (default: %(default)s)")
     e.add_argument("--processes", type=int, default=2)
     e.add_argument("--record", action=argparse.BooleanOptionalAction, default=True, help="Rerun recordings of pair 0 (default: on)")
     e.add_argument("--quick", action="store_true", help="CI size: cube and prism_w_handle, 1 pair, 1 repeat, 150 steps")
@@ -353,7 +363,8 @@ def cmd_eval(args: argparse.Namespace) -> int:
     out = Path(args.out)
     out.mkdir(parents=True, exist_ok=True)
     settings = {k: getattr(args, k) for k in ("objects", "conditions", "pairs", "repeats", "steps_per_waypoint",
-                                              "plan_timeout_s", "seed", "quick", "balanced_scores")}
+                                              "plan_timeout_s", "seed", "quick", "balanced_scores",
+                                              "on_waypoint_failure")}
     settings["friction_range"] = FRICTION_RANGE
     plans_path = out / "plans.json"
     plans = json.loads(plans_path.read_text()) if plans_path.exists() else {}
@@ -426,7 +437,8 @@ def trial_job(t: Trial, pairs_by_obj: dict, plans: dict, args: argparse.Namespac
             "waypoints": p["waypoints"], "plan_found": bool(p["found"]),
             "friction_scale": friction_scale(t.object, t.pair, t.repeat, args.seed),
             "sim_seed": args.seed * REPEAT_SEED_STRIDE + t.repeat,
-            "steps_per_waypoint": args.steps_per_waypoint, "keep_trajectory": keep_trajectory}
+            "steps_per_waypoint": args.steps_per_waypoint, "on_waypoint_failure": args.on_waypoint_failure,
+            "keep_trajectory": keep_trajectory}
 
 
 def record_planner_successes(rows: list[dict], pairs_by_obj: dict, plans: dict, args: argparse.Namespace, out: Path) -> list[Path]:

@@ -7,7 +7,11 @@
   backends (sim and hand_io) are alive at once.
 * Answers ``srv/manipulate``: straight to the goal (``use_planner: false``, the paper's
   condition 3) or through the waypoints of ``srv/plan`` (conditions 1 and 2). Requests are
-  queued and served one at a time (one hand, one motion).
+  queued and served one at a time (one hand, one motion). An intermediate waypoint that cannot
+  be reached (stuck, timed out) is passed on the way to the goal (``--on-waypoint-failure``,
+  ``core.execution``); a drop ends the motion. When the planner finds no path the goal is
+  driven to straight (``--no-straight-without-plan``: answer ``no plan found`` instead); an
+  unreachable planner is an error either way.
 * Progress events on ``event/controller/progress``.
 * The core steps once per control period of the hand's own clock (``stamp_s`` of
   ``state/rollers``), so it keeps in step with a sim running faster than real time.
@@ -46,6 +50,7 @@ from rg_common.messages import (
 from rg_common.runtime import ServiceNode
 
 from .core import ControllerConfig, Termination, init_state, step
+from .core.execution import ExecutionConfig, WaypointFailure, next_waypoint
 
 log = logging.getLogger("rg.controller")
 HAND_BACKENDS = ("sim", "hand_io")
@@ -63,6 +68,11 @@ class ServiceConfig:
     plan_timeout_s: float = 15.0
     max_steps_per_waypoint: int = 600
     max_steps_total: int = 6000
+    execution: ExecutionConfig = ExecutionConfig()
+    """What to do when an intermediate waypoint cannot be reached (``core.execution``)."""
+    straight_without_plan: bool = True
+    """When the planner finds no path: drive straight to the goal (as ``rg eval`` does), or
+    answer ``no plan found`` without moving."""
 
 
 def add_args(p: argparse.ArgumentParser) -> None:
@@ -72,13 +82,23 @@ def add_args(p: argparse.ArgumentParser) -> None:
                    help="hold when the object pose is older than this (default: %(default)s s)")
     p.add_argument("--max-steps-per-waypoint", type=int, default=ServiceConfig.max_steps_per_waypoint,
                    help="control-step budget of each waypoint (default: %(default)s)")
+    p.add_argument("--on-waypoint-failure", choices=[f.value for f in WaypointFailure],
+                   default=ExecutionConfig.on_waypoint_failure.value,
+                   help="when an intermediate waypoint cannot be reached (stuck, timed out): go on to the "
+                        "next one, straight to the goal, or stop (default: %(default)s)")
+    p.add_argument("--straight-without-plan", action=argparse.BooleanOptionalAction,
+                   default=ServiceConfig.straight_without_plan,
+                   help="when the planner finds no path, drive straight to the goal; --no-straight-without-plan "
+                        "answers 'no plan found' without moving (default: straight)")
     p.add_argument("--plan-timeout-s", type=float, default=ServiceConfig.plan_timeout_s,
                    help="how long to wait for srv/plan (default: %(default)s s)")
 
 
 def service_config_from_args(args: argparse.Namespace) -> ServiceConfig:
     return ServiceConfig(deadline_s=args.deadline_s, pose_deadline_s=args.pose_deadline_s,
-                         plan_timeout_s=args.plan_timeout_s, max_steps_per_waypoint=args.max_steps_per_waypoint)
+                         plan_timeout_s=args.plan_timeout_s, max_steps_per_waypoint=args.max_steps_per_waypoint,
+                         execution=ExecutionConfig(WaypointFailure(args.on_waypoint_failure)),
+                         straight_without_plan=args.straight_without_plan)
 
 
 class _Holding(Exception):
@@ -163,12 +183,16 @@ class ControllerApp:
         start = pose0.pose
         if req.use_planner:
             plan = self._ask_plan(req.object, start, req.goal)
-            if plan is None or not plan.found:
+            if plan is None or (not plan.found and not self.cfg.straight_without_plan):
                 e_p, e_q = pose_errors(req.goal, start)
                 why = "planner unavailable" if plan is None else "no plan found"
                 return ManipulateReply(False, why, start, e_p, e_q, 0, tuple(plan.waypoints) if plan else ())
-            waypoints = tuple(plan.waypoints[1:-1]) + (req.goal,)
-            reported = tuple(plan.waypoints[:-1]) + (req.goal,)
+            if plan.found:
+                waypoints = tuple(plan.waypoints[1:-1]) + (req.goal,)
+                reported = tuple(plan.waypoints[:-1]) + (req.goal,)
+            else:
+                self.node.log_event("info", f"no plan found in {plan.planning_time_s:.1f} s: driving straight to the goal")
+                waypoints, reported = (req.goal,), (start, req.goal)
         else:
             waypoints = (req.goal,)
             reported = (start, req.goal)
@@ -210,23 +234,34 @@ class ControllerApp:
                 self.rollers.wait_newer(self.rollers.count, 0.05)
 
     def _drive(self, waypoints: tuple[Pose, ...], reported: tuple[Pose, ...], deadline: float) -> ManipulateReply:
+        """Drive through ``waypoints`` (the goal last), choosing the next one after each episode
+        by ``core.execution.next_waypoint``: a waypoint that cannot be reached (stuck, timed
+        out) is passed on the way to the goal; the goal's episode decides success."""
         total_steps = 0
         final = None
         termination = Termination.RUNNING
-        self._progress("start", 0, len(waypoints), waypoints[-1], None, 0)
-        for i, wp in enumerate(waypoints):
+        n = len(waypoints)
+        self._progress("start", 0, n, waypoints[-1], None, 0)
+        i: int | None = 0
+        driven = 0
+        while i is not None:
+            driven, wp = i, waypoints[i]
             termination, steps, final = self._drive_to(wp, deadline)
             total_steps += steps
-            self._progress("waypoint" if termination.success else "done", i + 1, len(waypoints), wp, final, total_steps,
-                           termination.value)
-            if not termination.success:
-                break
+            nxt = None if self.node.stopping or time.monotonic() > deadline else \
+                next_waypoint(self.cfg.execution, i, n, termination)
+            if nxt is not None:
+                self._progress("waypoint" if termination.success else "passed", i + 1, n, wp, final, total_steps,
+                               termination.value)
+            elif not (termination.success and i == n - 1):
+                self._progress("done", i + 1, n, wp, final, total_steps, termination.value)
+            i = nxt
         goal = waypoints[-1]
         pose = final if final is not None else (self.pose.get()[0].pose if self.pose.get() else goal)
         e_p, e_q = pose_errors(goal, pose)
-        success = termination.success
+        success = termination.success and driven == n - 1
         if success:
-            self._progress("done", len(waypoints), len(waypoints), goal, pose, total_steps, "reached")
+            self._progress("done", n, n, goal, pose, total_steps, "reached")
         return ManipulateReply(success, termination.value, pose, e_p, e_q, total_steps, reported)
 
     def _initial_targets(self) -> np.ndarray | None:

@@ -8,13 +8,14 @@ terminated; ``termination`` and ``steps`` then tell how it ended.
 
 from __future__ import annotations
 
-from dataclasses import dataclass
+from dataclasses import dataclass, field
 
 import numpy as np
 
 from rg_common.geometry import Pose
 
 from .core import ControllerConfig, ControllerState, Termination, init_state, step
+from .core.execution import ExecutionConfig, next_waypoint
 
 CONTACT_FORCE_MIN_N = 0.05
 """A roller pressing with less than this normal force has lost contact."""
@@ -49,33 +50,51 @@ class AimAndRollPolicy:
 
 @dataclass
 class WaypointPolicy:
-    """Drive through ``waypoints`` in turn (the planner's path without its start), each with
-    a fresh aim-and-roll episode of ``config.max_steps`` steps, as the controller service does.
+    """Drive through ``waypoints`` in turn (the planner's path without its start, the goal
+    last), each with a fresh aim-and-roll episode of ``config.max_steps`` steps, choosing the
+    next waypoint after each episode as the controller service does (``core.execution``).
 
-    ``termination`` is REACHED once the last waypoint is reached, else the first failure;
-    ``reached_waypoints`` counts the waypoints reached.
+    ``termination`` is that of the goal's episode, or the failure that ended the manipulation
+    before it; ``reached_waypoints`` counts the waypoints reached, ``passed_waypoints`` those
+    given up on (stuck, timed out) on the way.
     """
 
     waypoints: tuple[Pose, ...]
     config: ControllerConfig = ControllerConfig()
     use_contact_forces: bool = True
+    execution: ExecutionConfig = ExecutionConfig()
     reached_waypoints: int = 0
+    passed_waypoints: int = 0
     total_steps: int = 0
     termination: Termination = Termination.RUNNING
+    outcomes: list[tuple[int, Termination, int]] = field(default_factory=list)
+    """(waypoint index, termination, control steps commanded) per episode driven."""
+    _index: int | None = 0
     _current: AimAndRollPolicy | None = None
+    _episode_start: int = 0
 
     def __call__(self, obs) -> np.ndarray | None:
-        while self.reached_waypoints < len(self.waypoints):
+        while self._index is not None and self._index < len(self.waypoints):
             if self._current is None:
-                self._current = AimAndRollPolicy(self.waypoints[self.reached_waypoints], self.config, self.use_contact_forces)
+                self._current = AimAndRollPolicy(self.waypoints[self._index], self.config, self.use_contact_forces)
+                self._episode_start = self.total_steps
             targets = self._current(obs)
             if targets is not None:
                 self.total_steps += 1
                 return targets
-            if not self._current.termination.success:
-                self.termination = self._current.termination
-                return None
-            self.reached_waypoints += 1
+            ended = self._current.termination
+            self.outcomes.append((self._index, ended, self.total_steps - self._episode_start))
             self._current = None
-        self.termination = Termination.REACHED
+            if ended.success:
+                self.reached_waypoints += 1
+            nxt = next_waypoint(self.execution, self._index, len(self.waypoints), ended)
+            if nxt is None:
+                self.termination = ended
+                self._index = None
+                return None
+            self.passed_waypoints += nxt - self._index - int(ended.success)
+            self._index = nxt
+        if self._index is not None:  # no waypoints at all
+            self.termination = Termination.REACHED
+            self._index = None
         return None
