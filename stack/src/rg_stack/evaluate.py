@@ -262,11 +262,15 @@ def markdown(summary: list[dict], settings: dict, rows: list[dict]) -> str:
         lines.append(f"| {s['label']} {s['object']} | {s['condition']} | {s['trials']} | {100 * s['success_rate']:.0f} % | "
                      f"{s['pos_error_mm_mean']:.1f} ± {s['pos_error_mm_std']:.1f} | {s['orientation_error_mean']:.3f} ± "
                      f"{s['orientation_error_std']:.3f} | {s['steps_mean']:.0f} ± {s['steps_std']:.0f} | {pf} |")
-    lines += ["", "Objects B-E together:", ""]
-    for c in CONDITIONS:
-        rs = [r for r in rows if r["condition"] == c and r["object"] != "cube" and r["grasp_ok"]]
-        if rs:
-            lines.append(f"- {c} ({CONDITION_NAMES[c]}): success {100 * np.mean([r['success'] for r in rs]):.0f} % of {len(rs)} trials")
+    groups = (("Objects B-E together", ("cube",)), ("Objects B-D together (condition 1's objects)", ("cube", "prism_w_handle")))
+    for title, left_out in groups:
+        lines += ["", f"{title}:", ""]
+        for c in CONDITIONS:
+            rs = [r for r in rows if r["condition"] == c and r["object"] not in left_out and r["grasp_ok"]]
+            if rs:
+                lines.append(f"- {c} ({CONDITION_NAMES[c]}): success {100 * np.mean([r['success'] for r in rs]):.0f} % of "
+                             f"{len(rs)} trials; final e_p {1000 * np.mean([r['pos_error_m'] for r in rs]):.1f} mm, "
+                             f"e_q {np.mean([r['orientation_error'] for r in rs]):.3f} (means)")
     return "\n".join(lines) + "\n"
 
 
@@ -290,7 +294,9 @@ def figure(summary: list[dict], path: Path) -> None:
                     ys.append(s[f"{m}_mean"])
                     es.append(s[f"{m}_std"])
             if xs:
-                ax.bar(xs, ys, width, yerr=es, capsize=3, label=f"condition {c[1]}: {CONDITION_NAMES[c]}")
+                # ±1 sd, the lower bar cut at zero (errors and steps are never negative)
+                lower = np.minimum(es, ys)
+                ax.bar(xs, ys, width, yerr=[lower, es], capsize=3, label=f"condition {c[1]}: {CONDITION_NAMES[c]}")
         ax.set_xticks(range(len(OBJECTS)), [LABELS[o] for o in OBJECTS])
         ax.set_title(title)
     axes[0].axhline(5.0, color="k", lw=0.8, ls="--")
