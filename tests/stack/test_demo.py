@@ -20,6 +20,9 @@ def test_rg_demo_succeeds_and_writes_a_recording(tmp_path):
     assert "(with the planner)" in out.stdout
     waypoints = [ln for ln in out.stdout.splitlines() if ln.strip().startswith("waypoint")]
     assert len(waypoints) >= 2, out.stdout  # the start and at least the goal, from srv/plan
+    # each intermediate waypoint was reported live as reached or passed
+    progress = [ln for ln in out.stdout.splitlines() if ln.startswith("demo: waypoint ")]
+    assert len(progress) == len(waypoints) - 2, out.stdout
     # the summary's errors are within the success thresholds
     line = next(ln for ln in out.stdout.splitlines() if "errors:" in ln)
     pos_mm = float(line.split("position")[1].split("mm")[0])

@@ -17,8 +17,9 @@ import time
 
 import zenoh
 
-from rg_common import keys
-from rg_common.messages import ManipulateReply, ManipulateRequest, ResetReply, ResetRequest
+from rg_common import codec, keys
+from rg_common.errors import MessageError
+from rg_common.messages import ManipulateReply, ManipulateRequest, ProgressEvent, ResetReply, ResetRequest
 from rg_common.objects import OBJECT_NAMES
 from rg_common.runtime import configure_logging, install_stop_signals
 from rg_common.zconfig import make_config
@@ -99,13 +100,29 @@ def cmd_demo(args: argparse.Namespace) -> int:
                 print(f"demo: goal {describe_pose(goal)} ({'with' if args.planner else 'without'} the planner)", flush=True)
                 t1 = time.monotonic()
                 req = ManipulateRequest(args.object, goal, use_planner=args.planner, timeout_s=args.timeout_s)
-                reply = call(session, keys.srv_manipulate(args.hand), req, ManipulateReply, args.timeout_s + 15.0)
+                progress = session.declare_subscriber(keys.event_manipulate(args.hand), _print_progress)
+                try:
+                    reply = call(session, keys.srv_manipulate(args.hand), req, ManipulateReply, args.timeout_s + 15.0)
+                finally:
+                    progress.undeclare()
                 elapsed = time.monotonic() - t1
     except (RuntimeError, zenoh.ZError) as e:  # ServiceError, ProcessExited, no router
         print(f"demo: {e}", file=sys.stderr)
         return 1
     _summary(reply, elapsed, time.monotonic() - t0, record)
     return 0 if reply.success else 1
+
+
+def _print_progress(sample: zenoh.Sample) -> None:
+    """The controller's progress events, as they come: each waypoint reached or passed."""
+    try:
+        e = codec.decode(ProgressEvent, sample.payload.to_bytes())
+    except MessageError:
+        return
+    if e.phase in ("waypoint", "passed"):
+        what = "reached" if e.phase == "waypoint" else f"passed ({e.detail}: not reached, going on)"
+        print(f"demo: waypoint {e.waypoint_index}/{e.waypoint_count} {what} after {e.steps} steps, "
+              f"{1000 * e.pos_error_m:.1f} mm / {e.orientation_error:.3f} from it", flush=True)
 
 
 def _summary(r: ManipulateReply, manip_s: float, total_s: float, record: str | None) -> None:
