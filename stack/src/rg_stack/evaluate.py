@@ -345,7 +345,10 @@ def register(sub) -> None:
     e.add_argument("--balanced-scores", action="store_true",
                    help="plan with the classifiers' class-balanced output (the authors' semantics) instead of the "
                         "prior-corrected probabilities")
-    e.add_argument("--on-waypoint-failure", choices=["next", "goal", "stop"], default="next",
+    from rg_controller.core.execution import ExecutionConfig, WaypointFailure
+
+    e.add_argument("--on-waypoint-failure", choices=[f.value for f in WaypointFailure],
+                   default=ExecutionConfig.on_waypoint_failure.value,
                    help="when an intermediate waypoint cannot be reached (stuck, timed out): go on to the next one, "
                         "straight to the goal, or end the trial, as the controller service does (default: %(default)s)")
     e.add_argument("--processes", type=int, default=2)

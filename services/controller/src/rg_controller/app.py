@@ -238,30 +238,26 @@ class ControllerApp:
         by ``core.execution.next_waypoint``: a waypoint that cannot be reached (stuck, timed
         out) is passed on the way to the goal; the goal's episode decides success."""
         total_steps = 0
-        final = None
-        termination = Termination.RUNNING
         n = len(waypoints)
         self._progress("start", 0, n, waypoints[-1], None, 0)
-        i: int | None = 0
-        driven = 0
-        while i is not None:
-            driven, wp = i, waypoints[i]
+        i = 0
+        while True:
+            wp = waypoints[i]
             termination, steps, final = self._drive_to(wp, deadline)
             total_steps += steps
             nxt = None if self.node.stopping or time.monotonic() > deadline else \
                 next_waypoint(self.cfg.execution, i, n, termination)
-            if nxt is not None:
-                self._progress("waypoint" if termination.success else "passed", i + 1, n, wp, final, total_steps,
-                               termination.value)
-            elif not (termination.success and i == n - 1):
-                self._progress("done", i + 1, n, wp, final, total_steps, termination.value)
+            if nxt is None:
+                break
+            self._progress("waypoint" if termination.success else "passed", i + 1, n, wp, final, total_steps,
+                           termination.value)
             i = nxt
+        # the last episode's event: the goal reached ("reached"), or why the motion ended there
+        self._progress("done", i + 1, n, wp, final, total_steps, termination.value)
         goal = waypoints[-1]
         pose = final if final is not None else (self.pose.get()[0].pose if self.pose.get() else goal)
         e_p, e_q = pose_errors(goal, pose)
-        success = termination.success and driven == n - 1
-        if success:
-            self._progress("done", n, n, goal, pose, total_steps, "reached")
+        success = termination.success and i == n - 1
         return ManipulateReply(success, termination.value, pose, e_p, e_q, total_steps, reported)
 
     def _initial_targets(self) -> np.ndarray | None:
