@@ -88,6 +88,13 @@ def describe_pose(p: Pose) -> str:
     return f"{where}, rot {ang:.1f} deg about [{axis[0]:+.2f}, {axis[1]:+.2f}, {axis[2]:+.2f}]"
 
 
+def describe_errors(pos_error_m: float, orientation_error: float) -> str:
+    """Position and eq. 5 orientation errors for people; five decimals of e_q so that a success
+    (e_q < 0.05) never prints as the threshold itself."""
+    deg = math.degrees(4 * math.asin(min(1.0, orientation_error / math.sqrt(2))))
+    return f"position {1000 * pos_error_m:.2f} mm, orientation {orientation_error:.5f} (eq. 5, {deg:.1f} deg)"
+
+
 def _open(args: argparse.Namespace) -> zenoh.Session:
     return zenoh.open(config_from_args(args))
 
@@ -106,8 +113,7 @@ def cmd_manipulate(args: argparse.Namespace) -> int:
     def human(r: ManipulateReply) -> None:
         print(f"{'SUCCESS' if r.success else 'FAILED'} ({r.reason}) after {r.steps} control steps")
         print(f"  final:  {describe_pose(r.final)}")
-        print(f"  errors: position {1000 * r.pos_error_m:.2f} mm, orientation (eq. 5) {r.orientation_error:.4f} "
-              f"({math.degrees(4 * math.asin(min(1.0, r.orientation_error / math.sqrt(2)))):.1f} deg)")
+        print(f"  errors: {describe_errors(r.pos_error_m, r.orientation_error)}")
         for i, w in enumerate(r.waypoints):
             print(f"  waypoint {i}: {describe_pose(w)}")
 

@@ -10,7 +10,6 @@ about z and 5 mm along x, with the planner (``--no-planner``: 30 deg, the contro
 from __future__ import annotations
 
 import argparse
-import math
 import sys
 import threading
 import time
@@ -24,7 +23,7 @@ from rg_common.objects import OBJECT_NAMES
 from rg_common.runtime import configure_logging, install_stop_signals
 from rg_common.zconfig import make_config
 
-from .clients import add_pose_args, call, describe_pose, pose_from_args
+from .clients import add_pose_args, call, describe_errors, describe_pose, pose_from_args
 from .launcher import Stack, plan_stack
 
 DEFAULT_ENDPOINT = "tcp/127.0.0.1:7447"
@@ -126,12 +125,11 @@ def _print_progress(sample: zenoh.Sample) -> None:
 
 
 def _summary(r: ManipulateReply, manip_s: float, total_s: float, record: str | None) -> None:
-    deg = math.degrees(4 * math.asin(min(1.0, r.orientation_error / math.sqrt(2))))
     print(f"demo: {'SUCCESS' if r.success else 'FAILED'} ({r.reason})")
     for i, w in enumerate(r.waypoints):
         print(f"  waypoint {i}: {describe_pose(w)}")
     print(f"  final:    {describe_pose(r.final)}")
-    print(f"  errors:   position {1000 * r.pos_error_m:.2f} mm, orientation {r.orientation_error:.4f} (eq. 5, {deg:.1f} deg)")
+    print(f"  errors:   {describe_errors(r.pos_error_m, r.orientation_error)}")
     print(f"  steps:    {r.steps} control steps; manipulation {manip_s:.1f} s, whole demo {total_s:.1f} s")
     if record:
         print(f"  recording: {record}  (open with: uv run rerun {record})")
