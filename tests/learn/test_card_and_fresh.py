@@ -106,6 +106,13 @@ def test_card_renders_sidecar_metrics_and_limitations(tmp_path):
               "trained on 400 pose pairs, below the issue's 20 000-pair target", "early stopping",
               "does not list its data files", "Folder: 2 files"):
         assert s in text, s
+    assert "Hold model" not in text
+    with_hold = _sidecar(400, 0.8771)
+    with_hold["hold"] = {"fractions": [0.5, 1.0], "objects": ["cube", "mug"], "parameters": 40_673, "train_attempts": 900,
+                         "metrics": {"n": 100, "auc": 0.961, "per_object": {"cube": {"auc": 0.95}, "mug": {"auc": 0.97}}}}
+    (tmp_path / "unified.json").write_text(json.dumps(with_hold))
+    assert ("P(grasp holds) at fractions [0.5, 1.0] of the start-goal path, trained on 900 grasp attempts of cube, mug; "
+            "validation (100 attempts) ROC AUC 0.961 (per object: cube 0.950, mug 0.970)") in card.render_card(tmp_path)
     big = _sidecar(25_000, 0.70)
     (tmp_path / "unified.json").write_text(json.dumps(big))
     text = card.render_card(tmp_path)

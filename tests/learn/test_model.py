@@ -14,6 +14,8 @@ from rg_planner.learn.model import (
     load_model,
     pair_features,
     parameter_count,
+    pool_points_eval,
+    pool_points_train,
     save_model,
 )
 from rg_planner.learn.sampling import sample_pairs
@@ -73,10 +75,10 @@ def test_fast_eval_path_equals_plain_path():
     _warm(model, cloud, s, g)
     feats, _ = pair_features(_t(cloud), _t(s), _t(g), True)
     with torch.no_grad():
-        fast = model._pool_eval(feats)
+        fast = pool_points_eval(model.folded_point_layers(), feats, True)
         for bn in model.point_norms:  # the training path with eval-mode batch norm
             bn.eval()
-        plain = model._pool_train(feats)
+        plain = pool_points_train(model.point_layers, model.point_norms, feats, True)
     assert torch.allclose(fast, plain, atol=1e-5)
 
 

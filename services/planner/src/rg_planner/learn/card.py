@@ -250,6 +250,14 @@ def model_section(name: str, side: dict[str, Any] | None, folder: Path, limits: 
     fbytes = pt.stat().st_size if pt.is_file() else side.get("file_bytes")
     out.append(f"- **Architecture**: {architecture(side)}; {num(side.get('parameters'))} parameters; "
                f"file {size(fbytes) if fbytes else 'n/a'}")
+    hold = side.get("hold")
+    if hold:
+        hm = hold.get("metrics") or {}
+        per = ", ".join(f"{o} {num(v.get('auc'))}" for o, v in (hm.get("per_object") or {}).items())
+        out.append(f"- **Hold model** (`hold.py`, embedded, frozen; {num(hold.get('parameters'))} of the parameters): "
+                   f"P(grasp holds) at fractions {hold.get('fractions')} of the start-goal path, trained on "
+                   f"{num(hold.get('train_attempts'))} grasp attempts of {', '.join(hold.get('objects') or [])}; "
+                   f"validation ({num(hm.get('n'))} attempts) ROC AUC {num(hm.get('auc'))}" + (f" (per object: {per})" if per and len(hm.get('per_object')) > 1 else ""))
     out.append(f"- **Training**: {num(side.get('epochs_run'))} epochs (best: {side.get('best_epoch')}), "
                f"{num(side.get('train_time_s'), 0)} s on {side.get('device')} (torch {side.get('torch')}), stopped by "
                f"{stop_reason(side)}; Adam lr {s.get('lr')}, weight decay {s.get('weight_decay')}, class-balanced batches "

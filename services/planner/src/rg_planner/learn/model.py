@@ -85,8 +85,19 @@ class ModelConfig:
     pose_features: bool = True
     dropout: float = 0.5
     """Dropout after each hidden head layer (see the module docstring: regularisation)."""
+    hold_fractions: tuple[float, ...] = ()
+    """Where along the straight start-goal path (0 = start, 1 = goal) the embedded, frozen
+    hold model (``hold.py``) is evaluated; its probabilities join the pose features. Empty: no
+    hold model (the network of the first shipped models)."""
+    hold: dict[str, Any] | None = None
+    """The embedded hold model's ``HoldConfig`` (as a dict) when ``hold_fractions`` is set."""
 
     def __post_init__(self) -> None:
+        object.__setattr__(self, "hold_fractions", tuple(float(f) for f in self.hold_fractions))
+        if any(not 0.0 <= f <= 1.0 for f in self.hold_fractions):
+            raise ValueError(f"hold fractions must lie in [0, 1], got {self.hold_fractions}")
+        if self.hold_fractions and self.hold is None:
+            raise ValueError("hold_fractions needs the hold model's config (hold)")
         if self.pooling not in POOLING:
             raise ValueError(f"pooling must be one of {POOLING}, got {self.pooling!r}")
         if self.n_points < 1 or not self.point_widths or min(self.point_widths) < 1:
@@ -103,6 +114,7 @@ class ModelConfig:
         d = asdict(self)
         d["point_widths"] = list(self.point_widths)
         d["head_widths"] = list(self.head_widths)
+        d["hold_fractions"] = list(self.hold_fractions)
         return d
 
     @staticmethod
@@ -157,6 +169,53 @@ def pair_features(points: torch.Tensor, starts: torch.Tensor, goals: torch.Tenso
     return feats, pose
 
 
+def pool_points_train(layers: nn.ModuleList, norms: nn.ModuleList, feats: torch.Tensor, meanmax: bool) -> torch.Tensor:
+    """Shared point MLP (linear + batch norm + ReLU per layer) on ``(B, P, F)`` features; every
+    layer's output pooled over the points (mean, and max when ``meanmax``), concatenated."""
+    b, p, f = feats.shape
+    h = feats.reshape(b * p, f)
+    pools: list[torch.Tensor] = []
+    for lin, bn in zip(layers, norms):
+        h = torch.relu(bn(lin(h)))
+        hb = h.reshape(b, p, -1)
+        pools.append(hb.mean(dim=1))
+        if meanmax:
+            pools.append(hb.amax(dim=1))
+    return torch.cat(pools, dim=1)
+
+
+def fold_batch_norm(layers: nn.ModuleList, norms: nn.ModuleList) -> list[tuple[torch.Tensor, torch.Tensor]]:
+    """(W', b') per point layer with the eval-mode batch norm folded into the linear map:
+    gamma (W x + b - mu) / sqrt(var + eps) + beta = W' x + b'."""
+    out = []
+    for lin, bn in zip(layers, norms):
+        scale = bn.weight / torch.sqrt(bn.running_var + bn.eps)
+        out.append(((lin.weight * scale[:, None]).t().contiguous(), (lin.bias - bn.running_mean) * scale + bn.bias))
+    return out
+
+
+def pool_points_eval(folded: list[tuple[torch.Tensor, torch.Tensor]], feats: torch.Tensor, meanmax: bool) -> torch.Tensor:
+    """:func:`pool_points_train` in eval mode, faster on CPU: batch norm folded into the linear
+    maps, in-place ReLU, and the batch taken a few rows at a time so that each chunk's
+    activations stay in cache (measured ~2x faster than one big batch here)."""
+    b, p, f = feats.shape
+    chunk = max(1, EVAL_CHUNK_ROWS // p)
+    out = []
+    for i in range(0, b, chunk):
+        x = feats[i:i + chunk]
+        n = x.shape[0]
+        h = x.reshape(n * p, f)
+        pools: list[torch.Tensor] = []
+        for w, bias in folded:
+            h = torch.addmm(bias, h, w).relu_()
+            hv = h.view(n, p, -1)
+            pools.append(hv.mean(dim=1))
+            if meanmax:
+                pools.append(hv.amax(dim=1))
+        out.append(torch.cat(pools, dim=1))
+    return torch.cat(out, dim=0)
+
+
 class ReachabilityNet(nn.Module):
     """``forward(points, starts, goals) -> logits (B,)``; :meth:`probability` applies the sigmoid."""
 
@@ -168,7 +227,13 @@ class ReachabilityNet(nn.Module):
         self.point_layers = nn.ModuleList(nn.Linear(a, b) for a, b in itertools.pairwise(widths))
         self.point_norms = nn.ModuleList(nn.BatchNorm1d(w) for w in cfg.point_widths)
         pooled = sum(cfg.point_widths) * (2 if cfg.pooling == "meanmax" else 1)
-        head_in = pooled + (POSE_FEATURES if cfg.pose_features else 0)
+        head_in = pooled + (POSE_FEATURES if cfg.pose_features else 0) + len(cfg.hold_fractions)
+        self.hold: nn.Module | None = None
+        if cfg.hold_fractions:
+            from rg_planner.learn.hold import HoldConfig, HoldNet
+
+            self.hold = HoldNet(HoldConfig.from_dict(cfg.hold))
+            self.hold.requires_grad_(False)
         layers: list[nn.Module] = []
         for w in cfg.head_widths:
             layers += [nn.Linear(head_in, w), nn.ReLU()]
@@ -178,60 +243,54 @@ class ReachabilityNet(nn.Module):
         layers.append(nn.Linear(head_in, 1))
         self.head = nn.Sequential(*layers)
 
+    def train(self, mode: bool = True) -> ReachabilityNet:
+        super().train(mode)
+        if self.hold is not None:
+            self.hold.eval()  # frozen: its batch norm statistics are those it was trained with
+        return self
+
+    def attach_hold(self, hold: nn.Module) -> None:
+        """Load a trained hold model's weights into the embedded (frozen) one."""
+        if self.hold is None:
+            raise ValueError("this network has no hold features (ModelConfig.hold_fractions is empty)")
+        self.hold.load_state_dict(hold.state_dict())
+        self.hold.eval()
+
     def forward(self, points: torch.Tensor, starts: torch.Tensor, goals: torch.Tensor) -> torch.Tensor:
         feats, pose = pair_features(points, starts, goals, self.config.pose_features)
-        pooled = self._pool_train(feats) if self.training else self._pool_eval(feats)
-        z = torch.cat([pooled] + ([pose] if pose is not None else []), dim=1)
+        meanmax = self.config.pooling == "meanmax"
+        if self.training:
+            pooled = pool_points_train(self.point_layers, self.point_norms, feats, meanmax)
+        else:
+            pooled = pool_points_eval(self.folded_point_layers(), feats, meanmax)
+        extra = [pose] if pose is not None else []
+        if self.hold is not None:
+            extra.append(self.hold_features(points, starts, goals))
+        z = torch.cat([pooled] + extra, dim=1)
         return self.head(z).squeeze(-1)
 
-    def _pool(self, hb: torch.Tensor, pools: list[torch.Tensor]) -> None:
-        pools.append(hb.mean(dim=1))
-        if self.config.pooling == "meanmax":
-            pools.append(hb.amax(dim=1))
+    def hold_features(self, points: torch.Tensor, starts: torch.Tensor, goals: torch.Tensor) -> torch.Tensor:
+        """``(B, K)``: the frozen hold model's probability at each of ``hold_fractions`` along
+        the straight path (positions interpolated, orientations by slerp)."""
+        from rg_planner.learn.hold import interpolate_poses
 
-    def _pool_train(self, feats: torch.Tensor) -> torch.Tensor:
-        b, p, _ = feats.shape
-        h = feats.reshape(b * p, POINT_FEATURES)
-        pools: list[torch.Tensor] = []
-        for lin, bn in zip(self.point_layers, self.point_norms):
-            h = torch.relu(bn(lin(h)))
-            self._pool(h.reshape(b, p, -1), pools)
-        return torch.cat(pools, dim=1)
+        assert self.hold is not None
+        b, k = starts.shape[0], len(self.config.hold_fractions)
+        with torch.no_grad():
+            poses = torch.cat([interpolate_poses(starts, goals, f) for f in self.config.hold_fractions], dim=0)
+            pts = points if points.dim() == 2 else points.repeat(k, 1, 1)
+            p = self.hold.probability(pts, poses)
+        return p.reshape(k, b).t()
 
     def folded_point_layers(self) -> list[tuple[torch.Tensor, torch.Tensor]]:
-        """(W', b') per point layer with the eval-mode batch norm folded into the linear map:
-        gamma (W x + b - mu) / sqrt(var + eps) + beta = W' x + b'."""
-        out = []
-        for lin, bn in zip(self.point_layers, self.point_norms):
-            scale = bn.weight / torch.sqrt(bn.running_var + bn.eps)
-            out.append(((lin.weight * scale[:, None]).t().contiguous(), (lin.bias - bn.running_mean) * scale + bn.bias))
-        return out
-
-    def _pool_eval(self, feats: torch.Tensor) -> torch.Tensor:
-        """Same result as the training path in eval mode, faster on CPU: batch norm folded into
-        the linear maps, in-place ReLU, and the batch taken a few pairs at a time so that each
-        chunk's activations stay in cache (measured ~2x faster than one big batch here)."""
-        b, p, _ = feats.shape
-        layers = self.folded_point_layers()
-        chunk = max(1, EVAL_CHUNK_ROWS // p)
-        out = []
-        for i in range(0, b, chunk):
-            f = feats[i:i + chunk]
-            n = f.shape[0]
-            h = f.reshape(n * p, POINT_FEATURES)
-            pools: list[torch.Tensor] = []
-            for w, bias in layers:
-                h = torch.addmm(bias, h, w).relu_()
-                self._pool(h.view(n, p, -1), pools)
-            out.append(torch.cat(pools, dim=1))
-        return torch.cat(out, dim=0)
+        return fold_batch_norm(self.point_layers, self.point_norms)
 
     def probability(self, points: torch.Tensor, starts: torch.Tensor, goals: torch.Tensor) -> torch.Tensor:
         return torch.sigmoid(self.forward(points, starts, goals))
 
 
-def parameter_count(model: nn.Module) -> int:
-    return sum(p.numel() for p in model.parameters())
+def parameter_count(model: nn.Module, trainable_only: bool = False) -> int:
+    return sum(p.numel() for p in model.parameters() if p.requires_grad or not trainable_only)
 
 
 # ------------------------------------------------------------------------ point clouds

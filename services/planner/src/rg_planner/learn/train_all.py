@@ -21,6 +21,9 @@ then write the model card.
   scratch) - unless its sidecar is not marked ``complete`` and its checkpoint
   (``--runs``/NAME/checkpoint.pt) exists, i.e. this script was stopped while training it: then
   training continues from the checkpoint (its time cap counts the time already spent).
+* **Hold model** (``hold.py``; only with ``--hold``: it measured no gain): before its
+  reachability network, each job trains a hold model on the grasp attempts of the same shards
+  and objects (``--hold-max-time-s``), kept at ``--runs``/NAME/hold.pt, and embeds it (frozen).
 * **Card**: ``MODEL_CARD.md`` in ``--out`` (``rg_planner.learn.card``) after the last model.
 """
 
@@ -116,6 +119,8 @@ def train_one(job: dict[str, Any]) -> dict[str, Any]:
         source = folder_cloud_source(job["clouds"]) if job.get("clouds") else sim_cloud_source
         out = Path(job["out"])
         t0 = time.monotonic()
+        if job.get("hold"):
+            cfg = replace(cfg, hold_model=str(_hold_model(job, files, cfg, source, log)))
         kw = dict(cloud_source=source, checkpoint=job["checkpoint"], device=job.get("device"), progress=False, log=log)
         try:
             side = train(data, name, out, cfg, resume=job["resume"], **kw)
@@ -143,6 +148,22 @@ def train_one(job: dict[str, Any]) -> dict[str, Any]:
                 "epochs": side.get("epochs_run"), "train_time_s": side.get("train_time_s")}
     finally:
         torch.set_num_threads(before)
+
+
+def _hold_model(job: dict[str, Any], files: list[Path], cfg, source, log) -> Path:
+    """The job's hold model (``hold.py``), trained on the grasp attempts of the job's shards
+    unless a finished one is in the job's run folder (kept while its reachability training
+    resumes; removed by ``--force``)."""
+    from rg_planner.learn.hold import HoldConfig, HoldTrainConfig, hold_attempts, train_hold
+
+    path = Path(job["checkpoint"]).parent / "hold.pt"
+    if path.is_file() and path.with_suffix(SIDECAR_SUFFIX).is_file():
+        log(f"hold model {path} exists: reused")
+        return path
+    table = hold_attempts(files, model_objects(job["name"]))
+    hcfg = HoldTrainConfig(max_time_s=job.get("hold_max_time_s"), model=HoldConfig(n_points=cfg.model.n_points))
+    train_hold(table, job["name"], path, hcfg, cloud_source=source, progress=False, log=log)
+    return path
 
 
 def _rows_per_file(paths, objects: list[str] | None) -> list[int]:
@@ -197,14 +218,16 @@ def plan_jobs(a: argparse.Namespace, log=print) -> list[dict[str, Any]]:
             log(f"[{name}] skipped: no shards of {name!r} in {data_dir}")
             continue
         files = all_files if name == UNIFIED else shard_paths(data_dir, [name])
-        if a.force and checkpoint.is_file():
-            checkpoint.unlink()
+        if a.force:
+            for stale in (checkpoint, checkpoint.parent / "hold.pt", checkpoint.parent / f"hold{SIDECAR_SUFFIX}"):
+                stale.unlink(missing_ok=True)
         jobs.append({
             "name": name, "out": str(pt), "files": [p.name for p in files], "data_dir": str(data_dir),
             "settings": settings,
             "max_time_s": a.max_time_s_unified if name == UNIFIED else a.max_time_s_object,
             "threads": a.threads, "device": a.device, "checkpoint": str(checkpoint),
             "resume": not a.force, "clouds": a.clouds,
+            "hold": a.hold, "hold_max_time_s": a.hold_max_time_s,
         })
     return jobs
 
@@ -263,6 +286,10 @@ def build_parser() -> argparse.ArgumentParser:
                                                   "shipped models should use the default)")
     p.add_argument("--runs", default=str(DEFAULT_RUNS), help="checkpoint folder (default: %(default)s)")
     p.add_argument("--train-args", default="", help="options for train.py's settings, e.g. \"--epochs 50 --lr 3e-4\"")
+    p.add_argument("--hold", action="store_true",
+                   help="train a hold model (rg_planner.learn.hold) per job and embed it: its probabilities "
+                        "along the path become inputs (off: no gain measured, see hold.py)")
+    p.add_argument("--hold-max-time-s", type=float, default=300.0, help="wall-time cap of each hold model")
     p.add_argument("--force", action="store_true", help="retrain models that exist, from scratch")
     p.add_argument("--no-card", action="store_true", help="do not write MODEL_CARD.md")
     return p
