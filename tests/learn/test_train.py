@@ -173,36 +173,3 @@ def test_selection_by_mean_per_object_auc():
     with pytest.raises(ValueError):
         selection_score(m, "accuracy")
 
-
-def test_moving_average_of_the_weights_is_what_ships_and_resumes(tmp_path):
-    """With ema_decay d the shipped weights are the moving average: one step per epoch, the
-    first update takes the weights after step 1 (w1, torch's AveragedModel copies them), the
-    second gives d w1 + (1 - d) w2 - across a resume from the checkpoint of epoch 1."""
-    import torch
-    from rg_planner.learn.model import load_model
-
-    data = tmp_path / "data"
-    _synthetic(data, 200, seed=4)
-    ds = read_dataset(data)
-    cloud = box_surface((0.080, 0.100, 0.060), 0.01)
-    small = ModelConfig(n_points=16, point_widths=(8, 8, 8), head_widths=(8,), dropout=0.0)
-    kw = {"cloud_source": lambda o, k: cloud, "progress": False, "log": lambda s: None,
-          "checkpoint": tmp_path / "ck.pt"}
-    d = 0.7
-    cfg = TrainConfig(epochs=1, batch_size=32, steps_per_epoch=1, cloud_samples=1, cloud_copies=2, model=small,
-                      ema_decay=d, patience=5, min_delta=-1.0)  # min_delta < 0: every epoch counts as best
-    train(ds, "rectangular", tmp_path / "ema.pt", cfg, **kw)
-    w1 = torch.load(tmp_path / "ck.pt", weights_only=True)["model"]
-    first, _ = load_model(tmp_path / "ema.pt")
-    for k, v in first.state_dict().items():
-        assert torch.allclose(v.float(), w1[k].float()), k
-    train(ds, "rectangular", tmp_path / "ema.pt", TrainConfig(**{**cfg.__dict__, "epochs": 2}), resume=True, **kw)
-    w2 = torch.load(tmp_path / "ck.pt", weights_only=True)["model"]
-    second, _ = load_model(tmp_path / "ema.pt")
-    for k, v in second.state_dict().items():
-        if v.is_floating_point():  # weights and batch-norm statistics alike
-            assert torch.allclose(v, d * w1[k] + (1 - d) * w2[k], atol=1e-6), k
-    assert not torch.allclose(second.state_dict()["head.0.weight"], w2["head.0.weight"])
-    with pytest.raises(ValueError, match="ema_decay"):
-        train(ds, "rectangular", tmp_path / "bad.pt", TrainConfig(**{**cfg.__dict__, "ema_decay": 1.5}),
-              **{**kw, "checkpoint": tmp_path / "bad.pt.ck"})

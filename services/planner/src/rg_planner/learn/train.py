@@ -189,9 +189,6 @@ class TrainConfig:
     what the planner needs; a pooled AUC also rewards knowing that the cube is easier than the
     mug)."""
     model: ModelConfig = field(default_factory=ModelConfig)
-    ema_decay: float | None = None
-    """Validate and ship an exponential moving average of the weights (and batch-norm
-    statistics), updated after every step with this decay; None: the raw weights."""
     hold_model: str | None = None
     """A trained hold model (``hold.py``) to embed, frozen; None: no hold features."""
     hold_fractions: tuple[float, ...] = (0.5, 1.0)
@@ -422,14 +419,6 @@ def train(
                      "epoch": hold_meta.get("epoch"), "attempts": hold_meta.get("attempts"),
                      "train_attempts": hold_meta.get("train_attempts"), "parameters": parameter_count(hold)}
     model.to(dev)
-    ema = None
-    if cfg.ema_decay is not None:
-        if not 0.0 < cfg.ema_decay < 1.0:
-            raise ValueError(f"ema_decay must lie in (0, 1), got {cfg.ema_decay}")
-        from torch.optim.swa_utils import AveragedModel, get_ema_multi_avg_fn
-
-        ema = AveragedModel(model, multi_avg_fn=get_ema_multi_avg_fn(cfg.ema_decay), use_buffers=True)
-    shipped = (lambda: ema.module) if ema is not None else (lambda: model)
     opt = torch.optim.Adam([p for p in model.parameters() if p.requires_grad], lr=cfg.lr, weight_decay=cfg.weight_decay)
     loss_fn = nn.BCEWithLogitsLoss()
     fingerprint = _fingerprint(cfg, objects, len(table))
@@ -440,8 +429,6 @@ def train(
         if ck["fingerprint"] != fingerprint:
             raise ValueError(f"{checkpoint} was made with other settings or data; remove it or drop --resume")
         model.load_state_dict(ck["model"])
-        if ema is not None:
-            ema.load_state_dict(ck["ema"])
         opt.load_state_dict(ck["optimizer"])
         rng.bit_generator.state = ck["numpy_rng"]
         torch.set_rng_state(ck["torch_rng"])
@@ -496,12 +483,10 @@ def train(
             opt.zero_grad(set_to_none=True)
             loss.backward()
             opt.step()
-            if ema is not None:
-                ema.update_parameters(model)
             value = loss.item()
             total += value
             bar.set_postfix(loss=f"{value:.3f}")
-        probs = correction.apply_rows(predict(shipped(), table, val_rows, banks, dev), table.object[val_rows])
+        probs = correction.apply_rows(predict(model, table, val_rows, banks, dev), table.object[val_rows])
         metrics = evaluate(table.label[val_rows], probs, table.object[val_rows])
         now = time.monotonic()
         state["elapsed_s"] += now - last_time
@@ -515,7 +500,7 @@ def train(
         improved = auc > state["best_auc"] + cfg.min_delta
         if improved:
             state.update(best_auc=auc, best_epoch=epoch, since_best=0, best_metrics=metrics)
-            save_model(out, shipped(), {"name": out.stem, "target": target, "objects": objects, "metrics": _json_safe(metrics),
+            save_model(out, model, {"name": out.stem, "target": target, "objects": objects, "metrics": _json_safe(metrics),
                                     "epoch": epoch, "prior_correction": correction.to_dict()})
             out.with_suffix(SIDECAR_SUFFIX).write_text(json.dumps(sidecar(), indent=2) + "\n")
         else:
@@ -526,7 +511,6 @@ def train(
         checkpoint.parent.mkdir(parents=True, exist_ok=True)
         tmp = checkpoint.with_name(checkpoint.name + ".tmp")
         torch.save({"fingerprint": fingerprint, "model": model.state_dict(), "optimizer": opt.state_dict(),
-                    **({"ema": ema.state_dict()} if ema is not None else {}),
                     "numpy_rng": rng.bit_generator.state, "torch_rng": torch.get_rng_state(), "state": state}, tmp)
         tmp.replace(checkpoint)
     if state["best_epoch"] is None:
@@ -568,8 +552,6 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--point-widths", default=None, help="comma-separated, e.g. 64,128,256")
     p.add_argument("--head-widths", default=None, help="comma-separated, e.g. 128,64")
     p.add_argument("--dropout", type=float, default=None)
-    p.add_argument("--ema-decay", type=float, default=d.ema_decay,
-                   help="validate and ship a moving average of the weights with this per-step decay (e.g. 0.995)")
     p.add_argument("--hold-model", default=None,
                    help="a hold model (python -m rg_planner.learn.hold) to embed: its probabilities along the path become inputs")
     p.add_argument("--hold-fractions", default=None,
@@ -596,7 +578,7 @@ def config_from_args(a: argparse.Namespace) -> TrainConfig:
                        weight_decay=a.weight_decay, patience=a.patience, min_delta=a.min_delta,
                        val_fraction=a.val_fraction, seed=a.seed, augment=not a.no_augment,
                        cloud_samples=a.cloud_samples, cloud_copies=a.cloud_copies, max_time_s=a.max_time_s, select=a.select,
-                       model=ModelConfig.from_dict(mk), hold_model=a.hold_model, ema_decay=a.ema_decay,
+                       model=ModelConfig.from_dict(mk), hold_model=a.hold_model,
                        **({"hold_fractions": tuple(float(x) for x in a.hold_fractions.split(","))} if a.hold_fractions else {}))
 
 
