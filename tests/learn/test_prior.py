@@ -83,3 +83,35 @@ def test_provider_scores_a_known_objects_cloud_with_its_correction():
     np.testing.assert_allclose(scoring.scorer.score(scoring.cloud, s, g),
                                sc.score(scoring.cloud, s, g, prior_object="cube"))
     assert not np.allclose(scoring.scorer.score(scoring.cloud, s, g), sc.score(scoring.cloud, s, g))
+
+
+def test_fit_temperature_recovers_the_sharpness_of_known_probabilities():
+    """Labels drawn from p_true; scores that are p_true with the logit doubled (over-confident)
+    are best explained by T = 2, and calibrated scores by T = 1."""
+    from rg_planner.learn.prior import fit_temperature
+
+    rng = np.random.default_rng(3)
+    z = rng.normal(0.0, 1.5, 40_000)
+    y = rng.random(z.size) < 1.0 / (1.0 + np.exp(-z))
+    sig = lambda x: 1.0 / (1.0 + np.exp(-x))  # noqa: E731
+    assert fit_temperature(sig(2.0 * z), y) == pytest.approx(2.0, rel=0.05)
+    assert fit_temperature(sig(z), y) == pytest.approx(1.0, rel=0.05)
+    assert fit_temperature(sig(z), np.ones(z.size, bool)) == 1.0  # no negatives: nothing to fit
+    with pytest.raises(ValueError):
+        fit_temperature(np.array([0.5, np.nan]), np.array([1, 0]))
+
+
+def test_temperature_keeps_order_and_base_offset_and_round_trips():
+    pc = PriorCorrection({"mug": -1.0}, temperature=2.0)
+    p = np.array([0.1, 0.4, 0.6, 0.95])
+    out = pc.apply(p, pc.offset("mug"))
+    assert np.all(np.diff(out) > 0)
+    # by hand: sigmoid((logit 0.6 - 1) / 2)
+    assert out[2] == pytest.approx(1.0 / (1.0 + math.exp(-(math.log(0.6 / 0.4) - 1.0) / 2.0)))
+    assert PriorCorrection.from_dict(pc.to_dict()) == pc
+    with pytest.raises(ValueError):
+        PriorCorrection({}, temperature=0.0)
+    # sidecars written before temperatures existed load with T = 1
+    d = pc.to_dict()
+    d.pop("temperature")
+    assert PriorCorrection.from_dict(d).temperature == 1.0

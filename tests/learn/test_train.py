@@ -132,7 +132,10 @@ def test_pipeline_learns_a_known_rule(tmp_path):
                                cloud_provider=lambda name: np.load(clouds / f"{name}.npy")).score("rectangular", s, g)
     lg = lambda x: np.log(x / (1 - x))  # noqa: E731
     ok = (raw > 1e-6) & (raw < 1 - 1e-6)
-    np.testing.assert_allclose((lg(p) - lg(raw))[ok], pc["offsets"]["rectangular"], atol=1e-5)
+    # ... and sharpened or softened by the temperature fitted to the validation pairs
+    t = pc["temperature"]
+    assert t > 0 and scorer.prior.temperature == t and [h["temperature"] for h in card["history"]]
+    np.testing.assert_allclose(lg(p)[ok], ((lg(raw) + pc["offsets"]["rectangular"]) / t)[ok], atol=1e-5)
 
 
 def test_resume_continues_and_refuses_other_settings(tmp_path):

@@ -268,8 +268,11 @@ def model_section(name: str, side: dict[str, Any] | None, folder: Path, limits: 
     if pc:
         rates = "; ".join(f"{o} {100 * pc['natural_rate'][o]:.1f} % (batches {100 * pc['batch_rate'][o]:.1f} %, "
                           f"logit {pc['offsets'][o]:+.2f})" for o in sorted(pc["offsets"]))
+        t = float(pc.get("temperature", 1.0))
+        temp = (f"; temperature {t:.2f}, fitted to the sampled validation pairs (scores: sigmoid((logit + offset) / {t:.2f}))"
+                if t != 1.0 else "; no temperature")
         out.append(f"- **Prior correction** (`prior.py`): positive rate of the sampled training pairs per object: {rates}; "
-                   f"other clouds logit {pc['default']:+.2f}")
+                   f"other clouds logit {pc['default']:+.2f}{temp}")
     out += ["", f"Validation ({num(m.get('n'))} pairs, {num(m.get('positives'))} reached): ROC AUC **{num(m.get('auc'))}**", ""]
     out += _metrics_table(m) + [""]
     if m.get("per_object"):
@@ -343,8 +346,8 @@ def render_card(folder: str | Path) -> str:
         "and the fresh-pair results (`NAME.fresh.json`, from `fresh.py`) in this folder; do not edit by hand.",
         "The planner loads `unified` by default (`--scorer learned --model unified`); `--model-per-object` uses an "
         "object's own model where there is one. Scores are probabilities under each object's own positive rate "
-        "(the network's class-balanced output with the label-shift correction of `learn/prior.py`, when the sidecar "
-        "records one; older models: under the class-balanced prior); an edge is "
+        "(the network's class-balanced output with the label-shift correction of `learn/prior.py` and the temperature "
+        "fitted to the validation pairs, when the sidecar records them; older models: under the class-balanced prior); an edge is "
         f"reachable above the planner's threshold {PLANNER_THRESHOLD}.",
         "",
         f"Folder: {len(files)} files, {size(total)} in total (this card not counted; limit {size(MAX_FOLDER_BYTES)}).",

@@ -20,6 +20,17 @@ A cloud of no known object (e.g. the unseen test object) gets the pooled correct
 of the training rows, before training, and does not change how pairs of one object rank (the
 within-object ROC AUC); it moves every score of an object by the same logit offset, so the
 planner's threshold 0.75 means a 75 % chance of success.
+
+Bayes' rule fixes the base rate, not the sharpness: a network trained to a low training loss is
+over-confident on pairs it has not seen (its corrected scores cross 0.75 for pairs that succeed
+far less often). **Temperature scaling** (Guo et al. 2017, "On calibration of modern neural
+networks") divides the corrected logit by one scalar ``T`` fitted after training by maximum
+likelihood on the validation pairs of the sampling distribution (:func:`fit_temperature`):
+
+    p = sigmoid((logit p_network + offset_o) / T)
+
+One parameter for all objects; monotone, so no ranking (pooled or per object) changes, only
+how many pairs clear the planner's threshold.
 """
 
 from __future__ import annotations
@@ -48,13 +59,19 @@ class PriorCorrection:
     """Offset for clouds of no known object."""
     natural_rate: dict[str, float] = field(default_factory=dict)
     batch_rate: dict[str, float] = field(default_factory=dict)
+    temperature: float = 1.0
+    """Divides the corrected logit (1: none; fitted by :func:`fit_temperature`)."""
+
+    def __post_init__(self) -> None:
+        if not (math.isfinite(self.temperature) and self.temperature > 0):
+            raise ValueError(f"temperature must be finite and positive, got {self.temperature}")
 
     def offset(self, name: str | None) -> float:
         return self.offsets.get(name, self.default) if name is not None else self.default
 
     def apply(self, probs: np.ndarray, offset: float) -> np.ndarray:
         p = np.clip(np.asarray(probs, dtype=float), 1e-12, 1.0 - 1e-12)
-        return 1.0 / (1.0 + np.exp(-(np.log(p / (1.0 - p)) + offset)))
+        return 1.0 / (1.0 + np.exp(-(np.log(p / (1.0 - p)) + offset) / self.temperature))
 
     def apply_rows(self, probs: np.ndarray, objects: Iterable[str]) -> np.ndarray:
         """Per-row correction by each row's object."""
@@ -67,7 +84,8 @@ class PriorCorrection:
 
     def to_dict(self) -> dict[str, Any]:
         return {"kind": "label_shift", "offsets": dict(self.offsets), "default": self.default,
-                "natural_rate": dict(self.natural_rate), "batch_rate": dict(self.batch_rate)}
+                "natural_rate": dict(self.natural_rate), "batch_rate": dict(self.batch_rate),
+                "temperature": self.temperature}
 
     @staticmethod
     def from_dict(d: dict[str, Any] | None) -> PriorCorrection | None:
@@ -76,7 +94,8 @@ class PriorCorrection:
         if d.get("kind") != "label_shift":
             raise ValueError(f"unknown prior correction {d.get('kind')!r}")
         return PriorCorrection({k: float(v) for k, v in d["offsets"].items()}, float(d["default"]),
-                               dict(d.get("natural_rate", {})), dict(d.get("batch_rate", {})))
+                               dict(d.get("natural_rate", {})), dict(d.get("batch_rate", {})),
+                               float(d.get("temperature", 1.0)))
 
 
 def from_training_rows(objects: np.ndarray, labels: np.ndarray, sampled: np.ndarray) -> PriorCorrection:
@@ -102,3 +121,43 @@ def from_training_rows(objects: np.ndarray, labels: np.ndarray, sampled: np.ndar
         offsets[o] = logit(pi) - logit(b)
     pooled = labels[sampled].mean() if sampled.any() else labels.mean()
     return PriorCorrection(offsets, logit(pooled) - logit(0.5), natural, batch)
+
+
+TEMPERATURE_RANGE = (0.25, 8.0)
+"""Search interval of :func:`fit_temperature` (a fit at an end means little data or no signal)."""
+
+
+def fit_temperature(probs: np.ndarray, labels: np.ndarray) -> float:
+    """The ``T`` that maximises the likelihood of ``labels`` under ``sigmoid(logit(probs) / T)``.
+
+    ``probs``: prior-corrected probabilities (temperature 1) of held-out pairs. Golden-section
+    search on ``log T`` over :data:`TEMPERATURE_RANGE` (the negative log-likelihood is convex in
+    ``1/T``, hence unimodal in ``log T``). Returns 1.0 when there are no positives or no negatives."""
+    p = np.clip(np.asarray(probs, dtype=float), 1e-12, 1.0 - 1e-12)
+    y = np.asarray(labels).astype(bool)
+    if p.shape != y.shape:
+        raise ValueError(f"probs and labels differ in shape: {p.shape} vs {y.shape}")
+    if not np.all(np.isfinite(p)):
+        raise ValueError("probabilities must be finite")
+    if y.all() or not y.any():
+        return 1.0
+    z = np.log(p / (1.0 - p))
+    sign = np.where(y, 1.0, -1.0)
+
+    def nll(log_t: float) -> float:
+        return float(np.logaddexp(0.0, -sign * z / math.exp(log_t)).sum())
+
+    lo, hi = (math.log(t) for t in TEMPERATURE_RANGE)
+    g = (math.sqrt(5.0) - 1.0) / 2.0
+    a, b = hi - g * (hi - lo), lo + g * (hi - lo)
+    fa, fb = nll(a), nll(b)
+    for _ in range(60):
+        if fa < fb:
+            hi, b, fb = b, a, fa
+            a = hi - g * (hi - lo)
+            fa = nll(a)
+        else:
+            lo, a, fa = a, b, fb
+            b = lo + g * (hi - lo)
+            fb = nll(b)
+    return float(math.exp((lo + hi) / 2.0))

@@ -15,6 +15,10 @@
   to the data's own positive rate per object (``prior.py``, Bayes' rule for label shift, no free
   parameter); validation metrics, the saved model and the planner's scores all use the
   corrected probability, so the planner's 0.75 means a 75 % chance of reaching the goal.
+  After each epoch a temperature is fitted to the validation pairs of the sampling distribution
+  (``prior.fit_temperature``; ``--no-calibrate``: none), since a network trained this long is
+  over-confident on unseen pairs; the validation metrics at 0.5 / 0.75 use the calibrated score
+  (one fitted scalar; the fresh pairs of ``fresh.py`` are the held-out check).
 * **Loss / optimiser**: BCE on logits, Adam. ``--lr 1e-3`` (ours; the authors' 1e-5 over ~10^6
   GPU steps is far too slow for a CPU run; Adam at 1e-3 with batch norm trains this size of
   network stably).
@@ -193,6 +197,9 @@ class TrainConfig:
     """A trained hold model (``hold.py``) to embed, frozen; None: no hold features."""
     hold_fractions: tuple[float, ...] = (0.5, 1.0)
     """Where along the start-goal path the hold model is evaluated (with ``hold_model``)."""
+    calibrate: bool = True
+    """Fit a temperature to the validation pairs after each epoch (``prior.fit_temperature``):
+    the saved model's scores and the validation metrics use it."""
 
     def __post_init__(self) -> None:
         object.__setattr__(self, "hold_fractions", tuple(float(f) for f in self.hold_fractions))
@@ -442,6 +449,9 @@ def train(
         f"({summary['positives']} positives), {steps} steps/epoch, device {dev}, "
         f"{parameter_count(model)} parameters")
 
+    def best_correction() -> prior.PriorCorrection:
+        return replace(correction, temperature=state.get("temperature", 1.0))
+
     def sidecar() -> dict[str, Any]:
         return _json_safe({
             "name": out.stem,
@@ -457,7 +467,7 @@ def train(
             "epochs_run": state["epoch"],
             "train_time_s": state["elapsed_s"],
             "metrics": state["best_metrics"],
-            "prior_correction": correction.to_dict(),
+            "prior_correction": best_correction().to_dict(),
             "data": summary,
             "settings": cfg.to_dict(),
             "history": state["history"],
@@ -487,21 +497,27 @@ def train(
             total += value
             bar.set_postfix(loss=f"{value:.3f}")
         probs = correction.apply_rows(predict(model, table, val_rows, banks, dev), table.object[val_rows])
+        temperature = 1.0
+        if cfg.calibrate:  # on the validation pairs of the sampling distribution (prior.py)
+            natural = table.source[val_rows] == SOURCE_SAMPLED
+            temperature = prior.fit_temperature(probs[natural], table.label[val_rows][natural])
+            probs = replace(correction, temperature=temperature).apply_rows(probs, table.object[val_rows])
         metrics = evaluate(table.label[val_rows], probs, table.object[val_rows])
         now = time.monotonic()
         state["elapsed_s"] += now - last_time
         last_time = now
         state["epoch"] = epoch
         row = {"epoch": epoch, "train_loss": total / steps, "val_auc": metrics["auc"],
-               "val_accuracy": metrics["accuracy"], "elapsed_s": round(state["elapsed_s"], 2)}
+               "val_accuracy": metrics["accuracy"], "temperature": round(temperature, 4),
+               "elapsed_s": round(state["elapsed_s"], 2)}
         state["history"].append(row)
         auc = selection_score(metrics, cfg.select)
         row["val_selection"] = auc
         improved = auc > state["best_auc"] + cfg.min_delta
         if improved:
-            state.update(best_auc=auc, best_epoch=epoch, since_best=0, best_metrics=metrics)
+            state.update(best_auc=auc, best_epoch=epoch, since_best=0, best_metrics=metrics, temperature=temperature)
             save_model(out, model, {"name": out.stem, "target": target, "objects": objects, "metrics": _json_safe(metrics),
-                                    "epoch": epoch, "prior_correction": correction.to_dict()})
+                                    "epoch": epoch, "prior_correction": best_correction().to_dict()})
             out.with_suffix(SIDECAR_SUFFIX).write_text(json.dumps(sidecar(), indent=2) + "\n")
         else:
             state["since_best"] += 1
@@ -544,6 +560,7 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--select", choices=SELECT_CHOICES, default=d.select,
                    help="validation number for model selection and early stopping (default: %(default)s)")
     p.add_argument("--no-augment", action="store_true", help="no symmetry augmentation")
+    p.add_argument("--no-calibrate", action="store_true", help="no temperature fitted to the validation pairs")
     m = ModelConfig()
     p.add_argument("--paper-model", action="store_true", help="the authors' network (1024 points, mean pooling, no pose features)")
     p.add_argument("--points", type=int, default=None, help=f"points per cloud (default {m.n_points})")
@@ -578,7 +595,7 @@ def config_from_args(a: argparse.Namespace) -> TrainConfig:
                        weight_decay=a.weight_decay, patience=a.patience, min_delta=a.min_delta,
                        val_fraction=a.val_fraction, seed=a.seed, augment=not a.no_augment,
                        cloud_samples=a.cloud_samples, cloud_copies=a.cloud_copies, max_time_s=a.max_time_s, select=a.select,
-                       model=ModelConfig.from_dict(mk), hold_model=a.hold_model,
+                       model=ModelConfig.from_dict(mk), hold_model=a.hold_model, calibrate=not a.no_calibrate,
                        **({"hold_fractions": tuple(float(x) for x in a.hold_fractions.split(","))} if a.hold_fractions else {}))
 
 
