@@ -55,6 +55,46 @@ def test_train_all_writes_a_complete_sidecar_and_the_card(trained):
     assert "precision on fresh pairs not measured" in text
 
 
+def test_training_metrics_are_those_of_the_planners_scores(trained):
+    """The sidecar's validation metrics (computed in the training loop) equal those of the saved
+    weights scored through the planner's path, with its prior correction and temperature: a
+    correction applied twice in the loop, or not at all, moves accuracy and precision."""
+    from rg_planner.learn import revalidate
+
+    side = json.loads((trained["models"] / "cube.json").read_text())
+    assert side["prior_correction"]["offsets"]["cube"] != 0.0  # the rule's positive rate is not 1/2
+    got = revalidate.validation_metrics(trained["models"] / "cube.pt", side)
+    for key in ("auc", "accuracy", "precision", "recall", "accuracy@0.75", "precision@0.75", "recall@0.75"):
+        assert got[key] == pytest.approx(side["metrics"][key], abs=1e-6, nan_ok=True), key
+
+
+def test_revalidate_rewrites_the_metrics_and_refuses_changed_shards(trained, tmp_path):
+    import shutil
+
+    from rg_planner.learn import revalidate
+
+    models, data = tmp_path / "models", tmp_path / "data"
+    shutil.copytree(trained["models"], models)
+    shutil.copytree(trained["data"], data)
+    side_path = models / "cube.json"
+    side = json.loads(side_path.read_text())
+    side["dataset"]["dir"] = str(data)
+    want = copy.deepcopy(side["metrics"])
+    side["metrics"]["accuracy"] = 0.0
+    side_path.write_text(json.dumps(side))
+    assert revalidate.main(["--models", str(models), "cube"]) == 0
+    again = json.loads(side_path.read_text())
+    assert again["metrics"]["accuracy"] == pytest.approx(want["accuracy"]) and again["metrics_at_training"]["accuracy"] == 0.0
+    assert again["revalidated_utc"] and (models / card.CARD_NAME).read_text() == card.render_card(models)
+    # a shard that is not the one trained on: refused, sidecar untouched
+    shard = data / "cube-00001.parquet"
+    shard.write_bytes(shard.read_bytes() + b"x")
+    before = side_path.read_text()
+    with pytest.raises(ValueError, match="shards changed"):
+        revalidate.revalidate(models / "cube.pt")
+    assert side_path.read_text() == before
+
+
 def test_train_all_skips_finished_models_and_resumes_interrupted_ones(trained, capsys):
     models, argv = trained["models"], trained["argv"]
     pt, side_path = models / "cube.pt", models / "cube.json"

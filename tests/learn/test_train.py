@@ -136,6 +136,12 @@ def test_pipeline_learns_a_known_rule(tmp_path):
     t = pc["temperature"]
     assert t > 0 and scorer.prior.temperature == t and [h["temperature"] for h in card["history"]]
     np.testing.assert_allclose(lg(p)[ok], ((lg(raw) + pc["offsets"]["rectangular"]) / t)[ok], atol=1e-5)
+    # the metrics the training loop recorded are those of the scores the planner gets
+    table = read_dataset(data).table
+    _, val = split_by_group(table.group_keys(), 0.1, 0)
+    got = evaluate(table.label[val], scorer.score("rectangular", table.start[val], table.goal[val]))
+    for key in ("auc", "accuracy", "precision", "recall", "accuracy@0.75", "precision@0.75", "recall@0.75"):
+        assert got[key] == pytest.approx(card["metrics"][key], abs=1e-6, nan_ok=True), key
 
 
 def test_resume_continues_and_refuses_other_settings(tmp_path):

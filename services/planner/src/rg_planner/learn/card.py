@@ -273,7 +273,8 @@ def model_section(name: str, side: dict[str, Any] | None, folder: Path, limits: 
                 if t != 1.0 else "; no temperature")
         out.append(f"- **Prior correction** (`prior.py`): positive rate of the sampled training pairs per object: {rates}; "
                    f"other clouds logit {pc['default']:+.2f}{temp}")
-    out += ["", f"Validation ({num(m.get('n'))} pairs, {num(m.get('positives'))} reached): ROC AUC **{num(m.get('auc'))}**", ""]
+    out += ["", f"Validation ({num(m.get('n'))} pairs, {num(m.get('positives'))} reached): ROC AUC **{num(m.get('auc'))}**"
+            + (f" (recomputed from the weights by `learn/revalidate.py`, {side['revalidated_utc']})" if side.get("revalidated_utc") else ""), ""]
     out += _metrics_table(m) + [""]
     if m.get("per_object"):
         out += ["Per object (validation):", ""] + _per_object_table(m["per_object"]) + [""]

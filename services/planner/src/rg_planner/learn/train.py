@@ -496,12 +496,13 @@ def train(
             value = loss.item()
             total += value
             bar.set_postfix(loss=f"{value:.3f}")
-        probs = correction.apply_rows(predict(model, table, val_rows, banks, dev), table.object[val_rows])
+        raw = predict(model, table, val_rows, banks, dev)
+        probs = correction.apply_rows(raw, table.object[val_rows])
         temperature = 1.0
         if cfg.calibrate:  # on the validation pairs of the sampling distribution (prior.py)
             natural = table.source[val_rows] == SOURCE_SAMPLED
             temperature = prior.fit_temperature(probs[natural], table.label[val_rows][natural])
-            probs = replace(correction, temperature=temperature).apply_rows(probs, table.object[val_rows])
+            probs = replace(correction, temperature=temperature).apply_rows(raw, table.object[val_rows])
         metrics = evaluate(table.label[val_rows], probs, table.object[val_rows])
         now = time.monotonic()
         state["elapsed_s"] += now - last_time
