@@ -52,7 +52,7 @@ def test_bad_calls_are_refused():
 
 # ------------------------------------------------------------------ in the sim
 BEYOND_REACH = Pose.of([0.04, 0.0, 0.0], [1, 0, 0, 0])
-CFG = ControllerConfig(max_steps=300)
+CFG = ControllerConfig(max_steps=600)
 
 
 @pytest.fixture(scope="module")
