@@ -57,8 +57,9 @@ def test_train_all_writes_a_complete_sidecar_and_the_card(trained):
 
 def test_training_metrics_are_those_of_the_planners_scores(trained):
     """The sidecar's validation metrics (computed in the training loop) equal those of the saved
-    weights scored through the planner's path, with its prior correction and temperature: a
-    correction applied twice in the loop, or not at all, moves accuracy and precision."""
+    weights scored through train_all's sidecar path (``revalidate.validation_metrics``: recorded
+    shards, rebuilt split, the planner's scorer). The one-second model here scores too flatly to
+    expose a correction applied twice; ``test_train``'s pipeline test, on a learnt rule, does."""
     from rg_planner.learn import revalidate
 
     side = json.loads((trained["models"] / "cube.json").read_text())
