@@ -26,7 +26,7 @@ from rg_planner.learn.model import (
     ReachabilityNet,
     parameter_count,
 )
-from rg_planner.learn.sampling import sample_pairs
+from rg_lab.data.sampling import sample_pairs
 
 
 def _cloud(n: int, seed: int = 0) -> np.ndarray:

@@ -4,7 +4,7 @@
 
 * steps/s: a grasped cube held still, ``mj_step`` in chunks of one control period (contacts active)
   and one step per call.
-* episodes/s: the batch API (rg_sim.batch.run_episodes), one episode = reset (place, grasp,
+* episodes/s: the batch API (rg_lab.batch.run_episodes), one episode = reset (place, grasp,
   0.55 s settle) + 600 control steps (6 s) of the open-loop constant-rate policy.
 * real-time factor: simulated seconds per wall second of the service's loop body (step one
   200 Hz chunk, read the state, build and encode RollerState and two ObjectPose messages), run
@@ -25,7 +25,7 @@ from rg_common.geometry import Pose
 from rg_common.messages import ObjectPose
 from rg_common.objects import TRAINING_OBJECTS
 from rg_sim.app import SimService, SimServiceConfig
-from rg_sim.batch import ConstantRateFactory, EpisodeSpec, run_episodes
+from rg_lab.batch import ConstantRateFactory, EpisodeSpec, run_episodes
 from rg_sim.mjcf import DEFAULT_TIMESTEP_S
 from rg_sim.sim import HandSim
 

@@ -63,7 +63,7 @@ def sim():
 
 
 def _run(sim, waypoints_after_reset, execution: ExecutionConfig) -> WaypointPolicy:
-    from rg_sim.batch import EpisodeSpec, run_episode
+    from rg_lab.batch import EpisodeSpec, run_episode
 
     settled = sim.reset("cube", Pose.identity(), 0).pose
     wps = tuple(settled if w is None else w for w in waypoints_after_reset)

@@ -9,10 +9,10 @@ import math
 
 import numpy as np
 import pytest
-from rg_planner.learn import card, fresh, train_all
-from rg_planner.learn.dataset import PairTable, ShardMeta, episode_ids, write_shard
-from rg_planner.learn.quat import quat_angle_many
-from rg_planner.learn.sampling import sample_pairs, shard_rng
+from rg_lab.train import card, fresh, train_all
+from rg_lab.data.dataset import PairTable, ShardMeta, episode_ids, write_shard
+from rg_common.quat import quat_angle_many
+from rg_lab.data.sampling import sample_pairs, shard_rng
 
 PHYSICS = {"timestep_s": 0.0002, "substeps": 50}
 TINY = ("--epochs 2 --steps-per-epoch 3 --batch-size 32 --points 16 --point-widths 8,8,8 --head-widths 8 "
@@ -60,7 +60,7 @@ def test_training_metrics_are_those_of_the_planners_scores(trained):
     weights scored through train_all's sidecar path (``revalidate.validation_metrics``: recorded
     shards, rebuilt split, the planner's scorer). The one-second model here scores too flatly to
     expose a correction applied twice; ``test_train``'s pipeline test, on a learnt rule, does."""
-    from rg_planner.learn import revalidate
+    from rg_lab.train import revalidate
 
     side = json.loads((trained["models"] / "cube.json").read_text())
     assert side["prior_correction"]["offsets"]["cube"] != 0.0  # the rule's positive rate is not 1/2
@@ -72,7 +72,7 @@ def test_training_metrics_are_those_of_the_planners_scores(trained):
 def test_revalidate_rewrites_the_metrics_and_refuses_changed_shards(trained, tmp_path):
     import shutil
 
-    from rg_planner.learn import revalidate
+    from rg_lab.train import revalidate
 
     models, data = tmp_path / "models", tmp_path / "data"
     shutil.copytree(trained["models"], models)
@@ -192,7 +192,7 @@ def test_fresh_metrics_counts_are_consistent():
 
 def test_fresh_simulates_scores_and_writes_json(trained):
     """Four fresh pairs of 20 control steps through datagen's episodes in the real simulator."""
-    import importlib; importlib.import_module("rg_sim.batch")  # always installed in the workspace: fail, never skip
+    import importlib; importlib.import_module("rg_lab.batch")  # always installed in the workspace: fail, never skip
     import importlib; importlib.import_module("rg_controller.policy")  # always installed in the workspace: fail, never skip
     models, root = trained["models"], trained["root"]
     pt = models / "cube.pt"

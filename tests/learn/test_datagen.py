@@ -9,15 +9,15 @@ import sys
 
 import numpy as np
 import pytest
-from rg_planner.learn.datagen import (
+from rg_lab.data.datagen import (
     REBALANCED_SHARD_OFFSET,
     DatagenConfig,
     Outcome,
     generate,
 )
-from rg_planner.learn.dataset import completed_shards, read_dataset
-from rg_planner.learn.quat import quat_angle_many
-from rg_planner.learn.train import split_by_group
+from rg_lab.data.dataset import completed_shards, read_dataset
+from rg_common.quat import quat_angle_many
+from rg_lab.train.train import split_by_group
 
 PHYSICS = {"timestep_s": 0.001, "substeps": 10}
 SETTLE_M = 0.0005
@@ -102,7 +102,7 @@ def test_refuses_the_test_object():
 
 def test_real_simulator_smoke(tmp_path):
     """Two short episodes through the sim's batch API and the aim-and-roll controller."""
-    importlib.import_module("rg_sim.batch")  # always installed in the workspace: fail, never skip
+    importlib.import_module("rg_lab.batch")  # always installed in the workspace: fail, never skip
     importlib.import_module("rg_controller.policy")
     cfg = DatagenConfig("cube", 1, pairs_per_shard=2, rebalance=0, seed=0, steps=20, processes=1)
     counts = generate(cfg, tmp_path, progress=False, log=lambda s: None)
@@ -121,7 +121,7 @@ def test_ray_backend_gives_the_process_pools_episodes(tmp_path):
     reasons and step counts for the same seeds."""
     args = ["--object", "cube", "--shards", "1", "--pairs-per-shard", "6", "--rebalance", "0", "--steps", "20",
             "--processes", "1", "--quiet"]
-    run = subprocess.run([sys.executable, "-m", "rg_planner.learn.datagen", *args, "--out", str(tmp_path / "ray"),
+    run = subprocess.run([sys.executable, "-m", "rg_lab.data.datagen", *args, "--out", str(tmp_path / "ray"),
                           "--ray", "local"], capture_output=True, text=True, timeout=240,
                          env={**__import__("os").environ, "RAY_ENABLE_UV_RUN_RUNTIME_ENV": "0"})
     assert run.returncode == 0, run.stderr[-2000:]
@@ -137,7 +137,7 @@ def test_ray_backend_gives_the_process_pools_episodes(tmp_path):
 
 
 def test_cli_refuses_zero_processes_without_ray(tmp_path):
-    from rg_planner.learn.datagen import main
+    from rg_lab.data.datagen import main
 
     with pytest.raises(SystemExit):
         main(["--object", "cube", "--out", str(tmp_path), "--shards", "1", "--processes", "0"])

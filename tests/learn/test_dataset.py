@@ -7,7 +7,7 @@ import json
 import numpy as np
 import pyarrow.parquet as pq
 import pytest
-from rg_planner.learn.dataset import (
+from rg_lab.data.dataset import (
     META_KEY,
     DatasetError,
     PairTable,
@@ -19,7 +19,7 @@ from rg_planner.learn.dataset import (
     shard_paths,
     write_shard,
 )
-from rg_planner.learn.sampling import rebalance_pairs, sample_pairs, shard_rng
+from rg_lab.data.sampling import rebalance_pairs, sample_pairs, shard_rng
 
 PHYSICS = {"timestep_s": 0.0002, "substeps": 50, "condim": 4}
 

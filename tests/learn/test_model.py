@@ -18,8 +18,8 @@ from rg_planner.learn.model import (
     pool_points_train,
     save_model,
 )
-from rg_planner.learn.sampling import sample_pairs
-from rg_planner.learn.symmetry import augment_pair, symmetry_group
+from rg_lab.data.sampling import sample_pairs
+from rg_lab.data.symmetry import augment_pair, symmetry_group
 
 from ._clouds import box_surface
 
@@ -110,7 +110,7 @@ def test_per_point_features_are_the_posed_recentred_cloud():
     cloud, s, g = _inputs(n=3, p=20, seed=5)
     feats, _ = pair_features(torch.as_tensor(cloud), torch.as_tensor(s), torch.as_tensor(g), False)
     from rg_planner.learn.model import INPUT_SCALE_M
-    from rg_planner.learn.quat import quat_to_matrix_many
+    from rg_common.quat import quat_to_matrix_many
 
     c = cloud.mean(axis=0)
     for k in range(3):

@@ -9,7 +9,7 @@ import pytest
 import torch
 from rg_planner.learn.model import LearnedScorer, ModelConfig, ReachabilityNet
 from rg_planner.learn.prior import PriorCorrection, from_training_rows, logit
-from rg_planner.learn.sampling import sample_pairs
+from rg_lab.data.sampling import sample_pairs
 
 SMALL = ModelConfig(n_points=32, point_widths=(8, 16, 16), head_widths=(8,), dropout=0.0)
 

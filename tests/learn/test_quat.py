@@ -10,7 +10,7 @@ from rg_common.geometry import (
     quat_to_rotvec,
     random_quat,
 )
-from rg_planner.learn.quat import (
+from rg_common.quat import (
     canonical,
     quat_from_axis_angle_many,
     quat_mul_many,

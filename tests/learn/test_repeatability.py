@@ -4,8 +4,8 @@ from __future__ import annotations
 
 import numpy as np
 import pytest
-from rg_planner.learn.datagen import Outcome
-from rg_planner.learn.repeatability import SEED_STRIDE, measure, summarize
+from rg_lab.data.datagen import Outcome
+from rg_lab.data.repeatability import SEED_STRIDE, measure, summarize
 
 
 def test_summary_numbers_by_hand():

@@ -6,8 +6,8 @@ import math
 
 import numpy as np
 import pytest
-from rg_planner.learn.quat import orientation_error_many, quat_angle_many
-from rg_planner.learn.sampling import (
+from rg_common.quat import orientation_error_many, quat_angle_many
+from rg_lab.data.sampling import (
     DATA_POS_HALF_EXTENT_M,
     PairSamplingConfig,
     perturb_poses,

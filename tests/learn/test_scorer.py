@@ -14,7 +14,7 @@ from rg_planner.learn.model import (
     ReachabilityNet,
     save_model,
 )
-from rg_planner.learn.sampling import sample_pairs
+from rg_lab.data.sampling import sample_pairs
 
 SMALL = ModelConfig(n_points=32, point_widths=(8, 16, 16), head_widths=(8,))
 

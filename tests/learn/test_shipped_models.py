@@ -24,10 +24,10 @@ from pathlib import Path
 import numpy as np
 import pytest
 from rg_planner.learn import registry
-from rg_planner.learn.card import CARD_NAME, FRESH_SUFFIX, MAX_FOLDER_BYTES, render_card
-from rg_planner.learn.dataset import read_dataset
-from rg_planner.learn.train import evaluate, split_by_group
-from rg_planner.learn.train_all import file_sha256, resolve_data_dir
+from rg_lab.train.card import CARD_NAME, FRESH_SUFFIX, MAX_FOLDER_BYTES, render_card
+from rg_lab.data.dataset import read_dataset
+from rg_lab.train.train import evaluate, split_by_group
+from rg_lab.train.train_all import file_sha256, resolve_data_dir
 
 MODELS_DIR = Path(os.environ.get("RG_CHECK_MODELS_DIR") or registry.PACKAGE_MODELS_DIR)
 TOLERANCE = 0.02
@@ -58,7 +58,7 @@ def test_the_planners_default_model_is_shipped():
         return
     assert defaults.model in WEIGHTS, (
         f"the planner's default model {defaults.model!r} is not shipped in {MODELS_DIR} (found: {sorted(WEIGHTS) or 'none'}); "
-        "train it: python -m rg_planner.learn.train_all --data data/reach --out services/planner/src/rg_planner/models")
+        "train it: rg lab train-all --data data/reach --out services/planner/src/rg_planner/models")
     if MODELS_DIR == registry.PACKAGE_MODELS_DIR:
         assert defaults.model in registry.available_models()
 
@@ -75,9 +75,9 @@ def test_model_card_is_present_and_current():
     if not SHIPPED:
         return
     card = MODELS_DIR / CARD_NAME
-    assert card.is_file(), f"models shipped without {CARD_NAME}: python -m rg_planner.learn.card --models {MODELS_DIR}"
+    assert card.is_file(), f"models shipped without {CARD_NAME}: rg lab card --models {MODELS_DIR}"
     assert card.read_text() == render_card(MODELS_DIR), (
-        f"{card} is out of date with the sidecars: python -m rg_planner.learn.card --models {MODELS_DIR}")
+        f"{card} is out of date with the sidecars: rg lab card --models {MODELS_DIR}")
 
 
 @pytest.mark.parametrize("name", SHIPPED)

@@ -4,9 +4,9 @@ from __future__ import annotations
 
 import numpy as np
 import pytest
-from rg_planner.learn.dataset import PairTable, ShardMeta, episode_ids, read_dataset, write_shard
-from rg_planner.learn.sampling import sample_pairs, shard_rng
-from rg_planner.learn.stats import dataset_stats, main, markdown
+from rg_lab.data.dataset import PairTable, ShardMeta, episode_ids, read_dataset, write_shard
+from rg_lab.data.sampling import sample_pairs, shard_rng
+from rg_lab.data.stats import dataset_stats, main, markdown
 
 PHYSICS = {"timestep_s": 0.0002, "substeps": 50}
 

@@ -8,14 +8,14 @@ import numpy as np
 import pytest
 from rg_common.geometry import quat_from_axis_angle
 from rg_common.objects import OBJECTS
-from rg_planner.learn.quat import (
+from rg_common.quat import (
     canonical,
     orientation_error_many,
     quat_mul_many,
     quat_to_matrix_many,
 )
-from rg_planner.learn.sampling import sample_pairs
-from rg_planner.learn.symmetry import (
+from rg_lab.data.sampling import sample_pairs
+from rg_lab.data.symmetry import (
     OPENING_AXIS,
     apply_to_points,
     augment_all,
@@ -111,7 +111,7 @@ def test_opening_axis_is_fixed_by_the_open_cube_group():
 def test_groups_match_the_simulators_geometry():
     """Each element maps the sim's sampled surface onto a denser sample of it (almost no point
     farther than 3 mm from it), and a rotation outside the group does not."""
-    objects = pytest.importorskip("rg_sim.objects")
+    objects = pytest.importorskip("rg_common.object_geometry")
     non_symmetry = {
         "cube_w_opening": quat_from_axis_angle((1, 0, 0), math.pi / 2),
         "rectangular": quat_from_axis_angle((0, 0, 1), math.pi / 2),

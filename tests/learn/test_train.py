@@ -8,7 +8,7 @@ import math
 import numpy as np
 import pytest
 from rg_planner.learn import registry
-from rg_planner.learn.dataset import (
+from rg_lab.data.dataset import (
     PairTable,
     ShardMeta,
     episode_ids,
@@ -16,9 +16,9 @@ from rg_planner.learn.dataset import (
     write_shard,
 )
 from rg_planner.learn.model import ModelConfig
-from rg_planner.learn.quat import quat_angle_many
-from rg_planner.learn.sampling import rebalance_pairs, sample_pairs, shard_rng
-from rg_planner.learn.train import (
+from rg_common.quat import quat_angle_many
+from rg_lab.data.sampling import rebalance_pairs, sample_pairs, shard_rng
+from rg_lab.train.train import (
     TrainConfig,
     evaluate,
     main,
@@ -169,7 +169,7 @@ def test_selection_by_mean_per_object_auc():
     """Pooled AUC rewards ranking the easy object above the hard one; object_auc only counts
     the ranking within each object. Counted by hand: cube's negative is on top (AUC 0), the
     mug's positive beats one of three negatives (1/3); pooled, 10 of 16 pairs are ordered."""
-    from rg_planner.learn.train import evaluate, selection_score
+    from rg_lab.train.train import evaluate, selection_score
 
     labels = np.array([1, 1, 0, 1, 1, 0, 0, 0])
     objects = np.array(["cube"] * 4 + ["mug"] * 4)

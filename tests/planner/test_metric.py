@@ -7,7 +7,7 @@ import math
 import numpy as np
 import pytest
 from rg_common import geometry as g
-from rg_planner.core.metric import orientation_error_many, quat_angle_many, slerp_many, weighted_distance
+from rg_common.quat import orientation_error_many, quat_angle_many, slerp_many, weighted_distance
 
 
 def _quats(n: int, seed: int) -> np.ndarray:

@@ -80,9 +80,9 @@ def test_cloud_checks():
 
 
 # ------------------------------------------------------------------ providers
-def test_synthetic_provider_uses_sim_clouds_for_known_objects():
+def test_synthetic_provider_uses_the_shared_geometry_clouds_for_known_objects():
     prov = ScorerProvider.synthetic()
-    assert prov.source == "synthetic" and prov.cloud_source == "rg_sim"
+    assert prov.source == "synthetic" and prov.cloud_source == "geometry"
     for name in OBJECT_NAMES:
         s = prov.for_object(name)
         assert isinstance(s.scorer, ThresholdScorer) and s.model == "synthetic"
@@ -94,7 +94,7 @@ def test_synthetic_provider_uses_sim_clouds_for_known_objects():
         prov.for_object("teapot")
 
 
-def test_injected_cloud_source_and_box_fallback():
+def test_injected_cloud_source():
     calls = []
 
     def mine(name, n, seed):
@@ -105,14 +105,6 @@ def test_injected_cloud_source_and_box_fallback():
     assert prov.for_object("mug").cloud.shape == (256, 3)
     prov.for_object("mug")
     assert calls == [("mug", 256, 0)]
-
-
-def test_box_fallback_without_rg_sim(monkeypatch):
-    monkeypatch.setitem(sys.modules, "rg_sim.objects", None)  # makes the import fail
-    prov = ScorerProvider.synthetic()
-    assert prov.cloud_source == "box"
-    size = np.ptp(prov.for_object("cube").cloud, axis=0)
-    np.testing.assert_allclose(size, OBJECTS["cube"].size_m, atol=1e-3)
 
 
 class FakeLearned:

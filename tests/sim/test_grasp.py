@@ -10,7 +10,7 @@ import pytest
 from rg_common import hand
 from rg_common.geometry import Pose, quat_angle_between, quat_conj, quat_from_axis_angle, quat_mul, quat_to_rotvec
 from rg_common.objects import TRAINING_OBJECTS
-from rg_sim import objects as ob
+from rg_common import object_geometry as ob
 from rg_sim.sim import HandSim
 
 HOLD_S = 5.0
@@ -131,7 +131,7 @@ def test_rolling_one_pair_turns_the_cube_as_rolling_kinematics_predicts(sim):
 def test_episode_after_a_failed_grasp_runs_no_control_steps(sim):
     """A reset that could not grasp is not a controller outcome: the batch API must not spend
     control steps on it (unless asked to), and must say the grasp failed."""
-    from rg_sim.batch import EpisodeSpec, HoldPolicy, run_episode
+    from rg_lab.batch import EpisodeSpec, HoldPolicy, run_episode
 
     spec = EpisodeSpec("cube", Pose.of([0.0, 0.0, 0.2], [1, 0, 0, 0]), seed=0, steps=20)
     calls = []

@@ -3,6 +3,7 @@
 Subcommands:
   demo    the main job: one manipulation in the simulated stack, summary, recording
   eval    the paper's ablation in simulation (conditions 1-3, objects A-E)
+  lab     the offline work: datagen, train, card, fresh, baseline, studies (rg lab --help)
   up      start the local stack (router, recorder, services) until Ctrl-C / SIGTERM
   keys    print the key-expressions of a hand
   manipulate / plan / reset   clients of srv/manipulate, srv/plan, srv/sim/reset
@@ -19,7 +20,10 @@ from rg_common import keys
 from rg_common.runtime import configure_logging, install_stop_signals
 from rg_common.zconfig import DEFAULT_ROUTER_ENDPOINT
 
-from . import clients, demo, evaluate
+from rg_lab import cli as lab_cli
+from rg_lab.eval import evaluate
+
+from . import clients, demo
 from .launcher import BACKEND_SERVICES, SERVICE_MODULES, Stack, plan_stack
 
 log = logging.getLogger("rg")
@@ -83,6 +87,10 @@ def build_parser() -> argparse.ArgumentParser:
     k = sub.add_parser("keys", help="print the key-expressions of a hand")
     k.add_argument("--hand", default=keys.DEFAULT_HAND)
     k.set_defaults(func=cmd_keys)
+    lab = sub.add_parser("lab", help="the offline work: datagen, train, card, eval, studies (rg lab --help)",
+                         add_help=False)
+    lab.add_argument("lab_args", nargs=argparse.REMAINDER)
+    lab.set_defaults(func=lambda a: lab_cli.main(a.lab_args))
     demo.register(sub)
     evaluate.register(sub)
     clients.register(sub)
@@ -90,6 +98,9 @@ def build_parser() -> argparse.ArgumentParser:
 
 
 def main(argv: list[str] | None = None) -> int:
+    argv = sys.argv[1:] if argv is None else list(argv)
+    if argv[:1] == ["lab"]:  # its own tree: every flag after `lab` is the lab command's
+        return lab_cli.main(argv[1:])
     args = build_parser().parse_args(argv)
     return args.func(args)
 

@@ -49,8 +49,8 @@ from rg_common.messages import (
 )
 from rg_common.runtime import ServiceNode
 
-from .core import ControllerConfig, Termination, init_state, step
-from .core.execution import ExecutionConfig, WaypointFailure, next_waypoint
+from .core import ControllerConfig, Termination
+from .core.execution import ExecutionConfig, WaypointFailure, WaypointRun
 
 log = logging.getLogger("rg.controller")
 HAND_BACKENDS = ("sim", "hand_io")
@@ -234,52 +234,21 @@ class ControllerApp:
                 self.rollers.wait_newer(self.rollers.count, 0.05)
 
     def _drive(self, waypoints: tuple[Pose, ...], reported: tuple[Pose, ...], deadline: float) -> ManipulateReply:
-        """Drive through ``waypoints`` (the goal last), choosing the next one after each episode
-        by ``core.execution.next_waypoint``: a waypoint that cannot be reached (stuck, timed
-        out) is passed on the way to the goal; the goal's episode decides success."""
-        total_steps = 0
+        """Drive through ``waypoints`` (the goal last) with the core's executor
+        (``core.execution.WaypointRun``, the one the batch evaluation runs), one step per
+        control period of the hand's clock (``stamp_s``): a waypoint that cannot be reached
+        (stuck, timed out) is passed on the way to the goal; the goal's episode decides success."""
+        run = WaypointRun(waypoints, self.core, self.cfg.execution)
         n = len(waypoints)
         self._progress("start", 0, n, waypoints[-1], None, 0)
-        i = 0
-        while True:
-            wp = waypoints[i]
-            termination, steps, final = self._drive_to(wp, deadline)
-            total_steps += steps
-            nxt = None if self.node.stopping or time.monotonic() > deadline else \
-                next_waypoint(self.cfg.execution, i, n, termination)
-            if nxt is None:
-                break
-            self._progress("waypoint" if termination.success else "passed", i + 1, n, wp, final, total_steps,
-                           termination.value)
-            i = nxt
-        # the last episode's event: the goal reached ("reached"), or why the motion ended there
-        self._progress("done", i + 1, n, wp, final, total_steps, termination.value)
-        goal = waypoints[-1]
-        pose = final if final is not None else (self.pose.get()[0].pose if self.pose.get() else goal)
-        e_p, e_q = pose_errors(goal, pose)
-        success = termination.success and i == n - 1
-        return ManipulateReply(success, termination.value, pose, e_p, e_q, total_steps, reported)
-
-    def _initial_targets(self) -> np.ndarray | None:
-        """What the joints are servoing to now: the hand's reported targets, else the last full
-        command on cmd/joints, else None (the core then starts from the measurement)."""
-        got = self.rollers.get()
-        if got is not None and got[0].target is not None:
-            return np.asarray(got[0].target)
-        cmd = self.last_full_command.get()
-        return np.asarray(cmd[0].position) if cmd else None
-
-    def _drive_to(self, goal: Pose, deadline: float) -> tuple[Termination, int, Pose | None]:
-        """Run the core toward one waypoint, one step per control period of the hand's clock
-        (``stamp_s``); returns (termination, steps, last pose)."""
-        state = init_state(self._initial_targets())
         count = self.rollers.count
         period = self.core.control_period_s
         last_stamp = -math.inf
         pose: Pose | None = None
-        while not self.node.stopping:
-            if time.monotonic() > deadline:
-                return Termination.TIMEOUT, state.steps, pose
+        while not run.done:
+            if self.node.stopping or time.monotonic() > deadline:
+                run.abort(Termination.TIMEOUT)
+                break
             if not self.rollers.wait_newer(count, self.cfg.deadline_s):
                 self._hold(f"no hand state for {self.cfg.deadline_s} s")
                 continue
@@ -294,13 +263,31 @@ class ControllerApp:
                 continue  # the hand publishes faster than the control rate
             last_stamp = rollers.stamp_s
             pose = obj.pose
-            targets, state, info = step(self.core, rollers.as_array(), pose, goal, state)
-            if info.termination.done:
-                return info.termination, state.steps, pose
-            if not info.hold:
-                self.cmd_pub.put(JointCommand.full(time.time(), targets))
+            out = run.step(rollers.as_array(), pose, self._initial_targets())
+            for end in out.ended:
+                if end.next_index is not None:
+                    self._progress("waypoint" if end.termination.success else "passed", end.index + 1, n,
+                                   waypoints[end.index], pose, run.total_steps, end.termination.value)
+            if out.targets is not None and not out.info.hold:
+                self.cmd_pub.put(JointCommand.full(time.time(), out.targets))
                 self.commands_sent += 1
-        return Termination.TIMEOUT, state.steps, pose
+        last = run.outcomes[-1]
+        # the last episode's event: the goal reached ("reached"), or why the motion ended there
+        self._progress("done", last.index + 1, n, waypoints[last.index], pose, run.total_steps, last.termination.value)
+        goal = waypoints[-1]
+        if pose is None:
+            pose = self.pose.get()[0].pose if self.pose.get() else goal
+        e_p, e_q = pose_errors(goal, pose)
+        return ManipulateReply(run.success, last.termination.value, pose, e_p, e_q, run.total_steps, reported)
+
+    def _initial_targets(self) -> np.ndarray | None:
+        """What the joints are servoing to now: the hand's reported targets, else the last full
+        command on cmd/joints, else None (the core then starts from the measurement)."""
+        got = self.rollers.get()
+        if got is not None and got[0].target is not None:
+            return np.asarray(got[0].target)
+        cmd = self.last_full_command.get()
+        return np.asarray(cmd[0].position) if cmd else None
 
     def _progress(self, phase: str, index: int, count: int, goal: Pose, pose: Pose | None, steps: int, detail: str = "") -> None:
         e_p, e_q = pose_errors(goal, pose) if pose is not None else (0.0, 0.0)

@@ -8,17 +8,25 @@ terminated; ``termination`` and ``steps`` then tell how it ended.
 
 from __future__ import annotations
 
-from dataclasses import dataclass, field
+from dataclasses import dataclass
 
 import numpy as np
 
 from rg_common.geometry import Pose
 
 from .core import ControllerConfig, ControllerState, Termination, init_state, step
-from .core.execution import ExecutionConfig, next_waypoint
+from .core.execution import ExecutionConfig, WaypointRun
 
 CONTACT_FORCE_MIN_N = 0.05
 """A roller pressing with less than this normal force has lost contact."""
+
+
+def contact_lost_flags(obs, use_contact_forces: bool = True) -> np.ndarray | None:
+    """Per-finger "lost contact" flags from the observation's roller forces (None: no forces)."""
+    forces = getattr(obs, "roller_forces_n", None)
+    if not use_contact_forces or forces is None:
+        return None
+    return np.asarray(forces) < CONTACT_FORCE_MIN_N
 
 
 @dataclass
@@ -37,10 +45,7 @@ class AimAndRollPolicy:
         if self.state is None:
             self.state = init_state(np.asarray(obs.targets, dtype=float))
         pose = Pose(tuple(obs.object_pos_m), tuple(obs.object_quat_wxyz))
-        lost = None
-        forces = getattr(obs, "roller_forces_n", None)
-        if self.use_contact_forces and forces is not None:
-            lost = np.asarray(forces) < CONTACT_FORCE_MIN_N
+        lost = contact_lost_flags(obs, self.use_contact_forces)
         targets, self.state, info = step(self.config, obs.joint_positions, pose, self.goal, self.state, contact_lost=lost)
         self.termination = info.termination
         if info.termination.done:
@@ -48,53 +53,43 @@ class AimAndRollPolicy:
         return targets
 
 
-@dataclass
 class WaypointPolicy:
     """Drive through ``waypoints`` in turn (the planner's path without its start, the goal
-    last), each with a fresh aim-and-roll episode of ``config.max_steps`` steps, choosing the
-    next waypoint after each episode as the controller service does (``core.execution``).
+    last): the controller service's executor (``core.execution.WaypointRun``) as a batch
+    policy, so evaluations run the logic the service runs.
 
     ``termination`` is that of the goal's episode, or the failure that ended the manipulation
     before it; ``reached_waypoints`` counts the waypoints reached, ``passed_waypoints`` those
     given up on (stuck, timed out) on the way.
     """
 
-    waypoints: tuple[Pose, ...]
-    config: ControllerConfig = ControllerConfig()
-    use_contact_forces: bool = True
-    execution: ExecutionConfig = ExecutionConfig()
-    reached_waypoints: int = 0
-    passed_waypoints: int = 0
-    total_steps: int = 0
-    termination: Termination = Termination.RUNNING
-    outcomes: list[tuple[int, Termination, int]] = field(default_factory=list)
-    """(waypoint index, termination, control steps commanded) per episode driven."""
-    _index: int | None = 0
-    _current: AimAndRollPolicy | None = None
-    _episode_start: int = 0
+    def __init__(self, waypoints: tuple[Pose, ...], config: ControllerConfig = ControllerConfig(),
+                 use_contact_forces: bool = True, execution: ExecutionConfig = ExecutionConfig()) -> None:
+        self.run = WaypointRun(tuple(waypoints), config, execution)
+        self.use_contact_forces = use_contact_forces
+
+    @property
+    def termination(self) -> Termination:
+        return self.run.termination
+
+    @property
+    def total_steps(self) -> int:
+        return self.run.total_steps
+
+    @property
+    def reached_waypoints(self) -> int:
+        return self.run.reached_waypoints
+
+    @property
+    def passed_waypoints(self) -> int:
+        return self.run.passed_waypoints
+
+    @property
+    def outcomes(self) -> list[tuple[int, Termination, int]]:
+        """(waypoint index, termination, control steps commanded) per episode driven."""
+        return [(e.index, e.termination, e.steps) for e in self.run.outcomes]
 
     def __call__(self, obs) -> np.ndarray | None:
-        while self._index is not None and self._index < len(self.waypoints):
-            if self._current is None:
-                self._current = AimAndRollPolicy(self.waypoints[self._index], self.config, self.use_contact_forces)
-                self._episode_start = self.total_steps
-            targets = self._current(obs)
-            if targets is not None:
-                self.total_steps += 1
-                return targets
-            ended = self._current.termination
-            self.outcomes.append((self._index, ended, self.total_steps - self._episode_start))
-            self._current = None
-            if ended.success:
-                self.reached_waypoints += 1
-            nxt = next_waypoint(self.execution, self._index, len(self.waypoints), ended)
-            if nxt is None:
-                self.termination = ended
-                self._index = None
-                return None
-            self.passed_waypoints += nxt - self._index - int(ended.success)
-            self._index = nxt
-        if self._index is not None:  # no waypoints at all
-            self.termination = Termination.REACHED
-            self._index = None
-        return None
+        pose = Pose(tuple(obs.object_pos_m), tuple(obs.object_quat_wxyz))
+        return self.run.step(obs.joint_positions, pose, np.asarray(obs.targets, dtype=float),
+                             contact_lost_flags(obs, self.use_contact_forces)).targets

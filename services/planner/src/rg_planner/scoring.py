@@ -22,11 +22,10 @@ passes through to it. Two sources:
     warning at start and names it in every reply (``"scorer": "synthetic"``).
 
 Object clouds. Known objects are sampled once (seed 0, cached) with
-``cloud_for_object(name, n, seed)``: by default the simulator's surface sampler
-``rg_sim.objects.sample_surface`` when ``rg_sim`` is importable, else :func:`box_cloud`, points
-on the surface of the object's bounding box from ``rg_common.objects`` (coarse: for the
-synthetic scorer, which ignores the cloud, and as a last resort). Inject your own callable to
-use e.g. the authors' clouds.
+``cloud_for_object(name, n, seed)``: by default the shared object geometry's surface sampler
+``rg_common.object_geometry.sample_surface`` (the surfaces the sim collides with). Inject your
+own callable to use e.g. the authors' clouds; :func:`box_cloud` (points on the surface of the
+object's bounding box from ``rg_common.objects``) is a coarse alternative.
 
 A request's own cloud (``PlanRequest.points``, 64..20000 points, already checked finite and
 within a metre by the codec) is checked here (:func:`check_cloud`: centroid near the origin,
@@ -56,6 +55,7 @@ from typing import Any
 
 import numpy as np
 from rg_common.errors import MessageError
+from rg_common.object_geometry import sample_surface
 from rg_common.objects import OBJECT_NAMES, OBJECTS
 
 from rg_planner.core import Scorer, ThresholdScorer
@@ -131,13 +131,8 @@ def box_cloud_for_object(name: str, n: int, seed: int) -> np.ndarray:
 
 
 def default_cloud_for_object() -> tuple[CloudForObject, str]:
-    """The simulator's surface sampler when ``rg_sim`` is installed, else the box fallback."""
-    try:
-        from rg_sim.objects import sample_surface  # lazy: the planner does not depend on the sim
-    except ImportError as e:
-        log.warning("rg_sim not importable (%s): known objects use box clouds of their size", e)
-        return box_cloud_for_object, "box"
-    return (lambda name, n, seed: sample_surface(name, n, seed)), "rg_sim"
+    """The shared geometry's seeded surface sampler (the surfaces the sim collides with)."""
+    return sample_surface, "geometry"
 
 
 def check_cloud(points: np.ndarray) -> None:

@@ -18,7 +18,7 @@ import numpy as np
 from rg_common import hand
 from rg_common.geometry import Pose
 
-from .linkage import PALM_LINKAGE, Linkage, quantise_slide
+from rg_common.linkage import PALM_LINKAGE, Linkage, quantise_slide
 from .mjcf import BASE_DYN, CONTROL_PERIOD_S, DEFAULT_TIMESTEP_S, PALM_DYN, build_model
 
 PALM_INDEX = hand.JOINT_INDEX["D_base"]
@@ -129,12 +129,6 @@ class HandSim:
             q[PALM_INDEX] = quantise_slide(self.linkage, float(q[PALM_INDEX]))
         self.data.ctrl[self._act] = q
 
-    def set_joint_targets(self, names, positions) -> None:
-        q = self.targets()
-        for n, p in zip(names, positions):
-            q[hand.JOINT_INDEX[n]] = p
-        self.set_targets(q)
-
     def set_joint_positions(self, position) -> None:
         """Teleport the hand (positions and targets, zero velocity)."""
         q = np.asarray(position, dtype=float)
@@ -146,10 +140,6 @@ class HandSim:
     def object_pose(self) -> Pose:
         q = self.data.qpos[self._oq:self._oq + 7]
         return Pose.of(q[:3], q[3:])
-
-    def object_velocity(self) -> np.ndarray:
-        """(linear, angular) velocity of the object, 6 values (grasp frame / local frame)."""
-        return self.data.qvel[self._od:self._od + 6].copy()
 
     def set_object_pose(self, pose: Pose) -> None:
         self.data.qpos[self._oq:self._oq + 3] = pose.position

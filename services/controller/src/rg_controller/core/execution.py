@@ -1,4 +1,5 @@
-"""Executing a planner path: which waypoint to drive to after one has ended.
+"""Executing a planner path: which waypoint to drive to after one has ended, and the one
+executor (:class:`WaypointRun`) that the controller service and the batch policy both run.
 
 A path is a tuple of waypoints, the goal last. Each waypoint gets its own aim-and-roll episode;
 when it ends, :func:`next_waypoint` says where to go next:
@@ -20,9 +21,15 @@ the controller version recorded with the reachability data, which execution does
 
 from __future__ import annotations
 
-from dataclasses import dataclass
+from dataclasses import dataclass, field
 from enum import Enum
 
+import numpy as np
+
+from rg_common.geometry import Pose
+
+from .config import ControllerConfig
+from .controller import ControllerState, StepInfo, init_state, step
 from .termination import Termination
 
 
@@ -61,3 +68,114 @@ def next_waypoint(config: ExecutionConfig, index: int, count: int, termination: 
     if config.on_waypoint_failure is WaypointFailure.STOP:
         return None
     return index + 1 if config.on_waypoint_failure is WaypointFailure.NEXT else count - 1
+
+
+@dataclass(frozen=True)
+class EpisodeEnd:
+    """One waypoint's episode ended: ``next_index`` is where the run goes on (None: finished)."""
+
+    index: int
+    termination: Termination
+    steps: int
+    """Control steps commanded in this episode."""
+    next_index: int | None
+
+
+@dataclass(frozen=True)
+class RunStep:
+    """What one call of :meth:`WaypointRun.step` produced."""
+
+    targets: np.ndarray | None
+    """The 12 joint targets, or None once the run has finished. With ``info.hold`` they are
+    the hold command (the previous targets): a batch sim applies them, a service need not
+    send them."""
+    info: StepInfo | None
+    """The core's diagnostics of the step that made ``targets`` (None when finished)."""
+    ended: tuple[EpisodeEnd, ...] = ()
+    """Episodes that ended at this observation (before ``targets`` were computed)."""
+
+
+@dataclass
+class WaypointRun:
+    """Drive through ``waypoints`` (the goal last), one aim-and-roll episode each.
+
+    Pure and clock-free: the caller feeds one observation per control period to :meth:`step`
+    and sends the targets it returns. When an episode ends, :func:`next_waypoint` picks where
+    to go on, and the next episode starts at the same observation from ``initial_targets``
+    (the hand's current targets: the grasp's squeeze carries over). The caller's own limits
+    (a deadline, a stop request) end the run with :meth:`abort`. ``termination`` is that of
+    the goal's episode, or the failure that ended the run before it.
+    """
+
+    waypoints: tuple[Pose, ...]
+    config: ControllerConfig = field(default_factory=ControllerConfig)
+    execution: ExecutionConfig = field(default_factory=ExecutionConfig)
+    index: int | None = 0
+    state: ControllerState | None = None
+    total_steps: int = 0
+    reached_waypoints: int = 0
+    passed_waypoints: int = 0
+    termination: Termination = Termination.RUNNING
+    outcomes: list[EpisodeEnd] = field(default_factory=list)
+    _episode_steps: int = 0
+
+    def __post_init__(self) -> None:
+        self.waypoints = tuple(self.waypoints)
+        if not self.waypoints:
+            self.index, self.termination = None, Termination.REACHED
+
+    @property
+    def done(self) -> bool:
+        return self.index is None
+
+    @property
+    def success(self) -> bool:
+        return self.done and self.termination.success and self.reached_last
+
+    @property
+    def reached_last(self) -> bool:
+        return not self.outcomes or (self.outcomes[-1].index == len(self.waypoints) - 1 and self.outcomes[-1].termination.success)
+
+    @property
+    def current(self) -> Pose | None:
+        return None if self.index is None else self.waypoints[self.index]
+
+    def step(self, joints: np.ndarray, pose: Pose, initial_targets: np.ndarray | None,
+             contact_lost: np.ndarray | None = None) -> RunStep:
+        ended: list[EpisodeEnd] = []
+        while self.index is not None:
+            if self.state is None:
+                self.state = init_state(initial_targets)
+            targets, self.state, info = step(self.config, joints, pose, self.waypoints[self.index], self.state,
+                                             contact_lost=contact_lost)
+            if not info.termination.done:
+                self.total_steps += 1
+                self._episode_steps += 1
+                return RunStep(targets, info, tuple(ended))
+            ended.append(self._end(info.termination))
+            initial_targets = targets
+        return RunStep(None, None, tuple(ended))
+
+    def abort(self, termination: Termination = Termination.TIMEOUT) -> EpisodeEnd | None:
+        """End the run now (the caller's deadline or stop): the current episode ends with
+        ``termination`` and no other waypoint is driven."""
+        if self.index is None:
+            return None
+        end = EpisodeEnd(self.index, termination, self._episode_steps, None)
+        self.outcomes.append(end)
+        self.termination, self.index, self.state, self._episode_steps = termination, None, None, 0
+        return end
+
+    def _end(self, termination: Termination) -> EpisodeEnd:
+        assert self.index is not None
+        nxt = next_waypoint(self.execution, self.index, len(self.waypoints), termination)
+        end = EpisodeEnd(self.index, termination, self._episode_steps, nxt)
+        self.outcomes.append(end)
+        if termination.success:
+            self.reached_waypoints += 1
+        if nxt is None:
+            self.termination = termination
+        else:
+            self.passed_waypoints += nxt - self.index - int(termination.success)
+        self.index, self.state, self._episode_steps = nxt, None, 0
+        return end

@@ -40,10 +40,3 @@ def regularised_ratio(num: np.ndarray, den_sq: np.ndarray, min_den: float) -> np
     """num / den_sq with den_sq floored at min_den^2: the least-squares ratio ``w.v / |w|^2``
     that stays bounded (by |v| / min_den) as |w| -> 0."""
     return num / np.maximum(den_sq, min_den * min_den)
-
-
-def rotate_about_axis(points: np.ndarray, origin: np.ndarray, axis: np.ndarray, angle: np.ndarray) -> np.ndarray:
-    """Rodrigues rotation of points about unit ``axis`` through ``origin`` (broadcasting)."""
-    r = points - origin
-    c, s = np.cos(angle)[..., None], np.sin(angle)[..., None]
-    return origin + r * c + cross(axis, r) * s + axis * dot(axis, r)[..., None] * (1.0 - c)

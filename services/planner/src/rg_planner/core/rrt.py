@@ -50,7 +50,7 @@ from rg_planner.core.config import (
     DIRECTION_WEIGHTED,
     PlannerConfig,
 )
-from rg_planner.core.metric import POS, POSE_DIM, QUAT, quat_angle_many, slerp_many, weighted_distance
+from rg_common.quat import POS, POSE_DIM, QUAT, quat_angle_many, slerp_many, weighted_distance
 from rg_planner.core.scorer import Scorer
 
 Clock = Callable[[], float]

@@ -13,7 +13,7 @@ from typing import Any, Protocol, runtime_checkable
 
 import numpy as np
 
-from rg_planner.core.metric import POS, POSE_DIM, QUAT, quat_angle_many
+from rg_common.quat import POS, POSE_DIM, QUAT, quat_angle_many
 
 
 @runtime_checkable

@@ -61,6 +61,8 @@ import numpy as np
 import torch
 from torch import nn
 
+from rg_common.object_geometry import sample_surface
+
 INPUT_SCALE_M = 0.05
 """Coordinates (metres) are divided by this before entering the network."""
 POINT_FEATURES = 12
@@ -85,19 +87,7 @@ class ModelConfig:
     pose_features: bool = True
     dropout: float = 0.5
     """Dropout after each hidden head layer (see the module docstring: regularisation)."""
-    hold_fractions: tuple[float, ...] = ()
-    """Where along the straight start-goal path (0 = start, 1 = goal) the embedded, frozen
-    hold model (``hold.py``) is evaluated; its probabilities join the pose features. Empty: no
-    hold model (the network of the first shipped models)."""
-    hold: dict[str, Any] | None = None
-    """The embedded hold model's ``HoldConfig`` (as a dict) when ``hold_fractions`` is set."""
-
     def __post_init__(self) -> None:
-        object.__setattr__(self, "hold_fractions", tuple(float(f) for f in self.hold_fractions))
-        if any(not 0.0 <= f <= 1.0 for f in self.hold_fractions):
-            raise ValueError(f"hold fractions must lie in [0, 1], got {self.hold_fractions}")
-        if self.hold_fractions and self.hold is None:
-            raise ValueError("hold_fractions needs the hold model's config (hold)")
         if self.pooling not in POOLING:
             raise ValueError(f"pooling must be one of {POOLING}, got {self.pooling!r}")
         if self.n_points < 1 or not self.point_widths or min(self.point_widths) < 1:
@@ -114,11 +104,13 @@ class ModelConfig:
         d = asdict(self)
         d["point_widths"] = list(self.point_widths)
         d["head_widths"] = list(self.head_widths)
-        d["hold_fractions"] = list(self.hold_fractions)
         return d
 
     @staticmethod
     def from_dict(d: dict[str, Any]) -> ModelConfig:
+        if d.get("hold_fractions"):
+            raise ValueError("this model embeds a hold model; hold features were removed from the network "
+                             "(they measured no gain, issue 5); retrain without them")
         known = set(ModelConfig.__dataclass_fields__)
         return ModelConfig(**{k: (tuple(v) if isinstance(v, list) else v) for k, v in d.items() if k in known})
 
@@ -227,13 +219,7 @@ class ReachabilityNet(nn.Module):
         self.point_layers = nn.ModuleList(nn.Linear(a, b) for a, b in itertools.pairwise(widths))
         self.point_norms = nn.ModuleList(nn.BatchNorm1d(w) for w in cfg.point_widths)
         pooled = sum(cfg.point_widths) * (2 if cfg.pooling == "meanmax" else 1)
-        head_in = pooled + (POSE_FEATURES if cfg.pose_features else 0) + len(cfg.hold_fractions)
-        self.hold: nn.Module | None = None
-        if cfg.hold_fractions:
-            from rg_planner.learn.hold import HoldConfig, HoldNet
-
-            self.hold = HoldNet(HoldConfig.from_dict(cfg.hold))
-            self.hold.requires_grad_(False)
+        head_in = pooled + (POSE_FEATURES if cfg.pose_features else 0)
         layers: list[nn.Module] = []
         for w in cfg.head_widths:
             layers += [nn.Linear(head_in, w), nn.ReLU()]
@@ -243,19 +229,6 @@ class ReachabilityNet(nn.Module):
         layers.append(nn.Linear(head_in, 1))
         self.head = nn.Sequential(*layers)
 
-    def train(self, mode: bool = True) -> ReachabilityNet:
-        super().train(mode)
-        if self.hold is not None:
-            self.hold.eval()  # frozen: its batch norm statistics are those it was trained with
-        return self
-
-    def attach_hold(self, hold: nn.Module) -> None:
-        """Load a trained hold model's weights into the embedded (frozen) one."""
-        if self.hold is None:
-            raise ValueError("this network has no hold features (ModelConfig.hold_fractions is empty)")
-        self.hold.load_state_dict(hold.state_dict())
-        self.hold.eval()
-
     def forward(self, points: torch.Tensor, starts: torch.Tensor, goals: torch.Tensor) -> torch.Tensor:
         feats, pose = pair_features(points, starts, goals, self.config.pose_features)
         meanmax = self.config.pooling == "meanmax"
@@ -264,23 +237,8 @@ class ReachabilityNet(nn.Module):
         else:
             pooled = pool_points_eval(self.folded_point_layers(), feats, meanmax)
         extra = [pose] if pose is not None else []
-        if self.hold is not None:
-            extra.append(self.hold_features(points, starts, goals))
         z = torch.cat([pooled] + extra, dim=1)
         return self.head(z).squeeze(-1)
-
-    def hold_features(self, points: torch.Tensor, starts: torch.Tensor, goals: torch.Tensor) -> torch.Tensor:
-        """``(B, K)``: the frozen hold model's probability at each of ``hold_fractions`` along
-        the straight path (positions interpolated, orientations by slerp)."""
-        from rg_planner.learn.hold import interpolate_poses
-
-        assert self.hold is not None
-        b, k = starts.shape[0], len(self.config.hold_fractions)
-        with torch.no_grad():
-            poses = torch.cat([interpolate_poses(starts, goals, f) for f in self.config.hold_fractions], dim=0)
-            pts = points if points.dim() == 2 else points.repeat(k, 1, 1)
-            p = self.hold.probability(pts, poses)
-        return p.reshape(k, b).t()
 
     def folded_point_layers(self) -> list[tuple[torch.Tensor, torch.Tensor]]:
         return fold_batch_norm(self.point_layers, self.point_norms)
@@ -367,13 +325,8 @@ def load_model(path: str | os.PathLike, device: str | torch.device = "cpu") -> t
 
 # ------------------------------------------------------------------------ the planner's scorer
 def _default_cloud_provider(name: str) -> np.ndarray:
-    """Point cloud of a known object by name, from the simulator's seeded surface sampler."""
-    try:
-        from rg_sim.objects import (
-            sample_surface,  # optional: the planner does not depend on rg_sim
-        )
-    except ImportError as exc:
-        raise LookupError(f"no point cloud for {name!r}: rg_sim is not installed; pass an (M, 3) array") from exc
+    """Point cloud of a known object by name: the shared geometry's seeded surface sampler (the
+    same surfaces the sim collides with)."""
     return sample_surface(name, 1024, 0)
 
 

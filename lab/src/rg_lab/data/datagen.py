@@ -1,0 +1,319 @@
+"""Collect reachability data: run the aim-and-roll controller in the simulator on sampled pose
+pairs and write labelled Parquet shards (``dataset.py``).
+
+    rg lab datagen --object cube --out data/reach --shards 40 \\
+        --pairs-per-shard 256 [--rebalance 2] [--processes 2] [--seed 0] [--steps 600] [--ray auto]
+
+Per object and shard index ``k`` (shards already on disk are skipped, so an interrupted run
+resumes where it stopped and redraws nothing):
+
+1. **sampled shard** ``k``: ``--pairs-per-shard`` pairs from :func:`sampling.sample_pairs` with the
+   shard's own generator (:func:`sampling.shard_rng`), one simulated episode each;
+2. **rebalanced shard** ``REBALANCED_SHARD_OFFSET + k`` (with ``--rebalance R > 0``): ``R`` noisy
+   copies (3 mm / 10 deg on both poses) of every positive of sampled shard ``k``, run the same
+   way; each row's ``parent_episode`` names its positive, which keeps them on the same side of the
+   train / validation split.
+
+An episode (``rg_lab.batch``): reset the sim to (object, start, seed) - place, close the hand,
+settle - then run ``rg_controller.policy.AimAndRollPolicy`` toward the goal for up to
+``--steps`` control steps (100 Hz). The row's ``start`` is the pose **as settled** (where the
+controller actually started; the requested start is only the reset's target). Label 1 iff the
+controller's own termination test says ``reached`` (e_p < 5 mm and eq. 5 e_q < 0.05) before
+``dropped`` (slip: a jump of more than 6 mm or 11 deg within 5 control steps), ``stuck`` or
+``timeout``; ``reason`` records which, ``slipped`` whether it was a drop. Episodes whose reset
+could not grasp the object (or whose physics went non-finite) are not controller outcomes and
+are left out; the shard's metadata counts them (``extra.grasp_failures``, ``extra.unhealthy``).
+
+``rg_sim`` and ``rg_controller`` are imported only here, at run time: the planner package does
+not depend on them.
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import sys
+import time
+from collections.abc import Callable, Sequence
+from dataclasses import asdict, dataclass, field
+from functools import partial
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+
+from rg_lab.data.dataset import (
+    SOURCE_REBALANCED,
+    SOURCE_SAMPLED,
+    PairTable,
+    ShardMeta,
+    completed_shards,
+    episode_ids,
+    read_shard,
+    shard_name,
+    write_shard,
+)
+from rg_lab.data.sampling import (
+    REBALANCE_POS_NOISE_M,
+    REBALANCE_ROT_NOISE_RAD,
+    PairSamplingConfig,
+    rebalance_pairs,
+    sample_pairs,
+    shard_rng,
+)
+from rg_lab.data.symmetry import TRAINING_EXCLUDED
+
+REBALANCED_SHARD_OFFSET = 50_000
+"""Rebalanced shard ``k`` has index ``REBALANCED_SHARD_OFFSET + k`` (sampled shards are below it)."""
+DEFAULT_STEPS = 600
+REACHED = "reached"
+DROPPED = "dropped"
+
+
+@dataclass(frozen=True)
+class GoalFactory:
+    """Policy factory for ``rg_lab.batch.run_episodes``: the episode's goal looked up by its seed
+    (the episode id). Module level and plain data, so it pickles to worker processes."""
+
+    goals: dict
+    max_steps: int = DEFAULT_STEPS
+
+    def __call__(self, spec):
+        from rg_controller.core import ControllerConfig
+        from rg_controller.policy import AimAndRollPolicy
+
+        return AimAndRollPolicy(self.goals[spec.seed], ControllerConfig(max_steps=self.max_steps))
+
+
+@dataclass(frozen=True)
+class Outcome:
+    """What one episode says about its pair."""
+
+    ok: bool
+    """False: not a controller outcome (grasp failed, physics unhealthy); the row is dropped."""
+    why_not: str
+    start: np.ndarray
+    """The settled start pose (7,)."""
+    label: int
+    reason: str
+    steps: int
+    pos_error_m: float
+    orientation_error: float
+
+
+Runner = Callable[[str, np.ndarray, np.ndarray, np.ndarray, int, int, Callable[[int], None]], list[Outcome]]
+"""``(object, starts, goals, episode seeds, steps, processes, advance) -> outcomes``; ``advance(n)``
+reports progress."""
+
+
+def sim_runner(object_name: str, starts: np.ndarray, goals: np.ndarray, seeds: np.ndarray, steps: int,
+               processes: int, advance: Callable[[int], None], ray_address: str | None = None) -> list[Outcome]:
+    """Episodes in the simulator's batch API with the aim-and-roll controller (over a process
+    pool, or over Ray actors when ``ray_address`` is given)."""
+    from rg_common.geometry import Pose, pose_errors
+    from rg_controller.core import ControllerConfig, classify_sequence
+    from rg_lab.batch import EpisodeSpec, run_episodes
+
+    goal_poses = {int(s): Pose.of(g[:3], g[3:]) for s, g in zip(seeds, goals)}
+    # one more step than the budget: the policy sees the last pose and reports the termination
+    specs = [EpisodeSpec(object_name, Pose.of(p[:3], p[3:]), seed=int(s), steps=steps + 1) for p, s in zip(starts, seeds)]
+    done = [0]
+
+    def progress(i: int, n: int) -> None:
+        advance(i - done[0])
+        done[0] = i
+
+    trajs = run_episodes(specs, GoalFactory(goal_poses, steps), processes=processes, progress=progress,
+                         ray_address=ray_address)
+    cfg = ControllerConfig(max_steps=steps)
+    out = []
+    for tr in trajs:
+        goal = goal_poses[tr.spec.seed]
+        settled = np.concatenate([tr.settled.position, tr.settled.quat])
+        if not tr.grasp_ok or not tr.healthy:
+            out.append(Outcome(False, "grasp_failed" if not tr.grasp_ok else "unhealthy", settled, 0, "", 0, np.nan, np.nan))
+            continue
+        poses = [Pose.of(p, q) for p, q in zip(tr.object_pos_m, tr.object_quat_wxyz)]
+        status, _ = classify_sequence(cfg, poses, goal)
+        reason = "timeout" if status.value == "running" else status.value
+        e_p, e_q = pose_errors(goal, poses[-1])
+        out.append(Outcome(True, "", settled, int(reason == REACHED), reason, tr.steps, e_p, e_q))
+    return out
+
+
+def controller_version() -> str:
+    try:
+        from importlib.metadata import version
+
+        from rg_controller.core import ControllerConfig
+
+        cfg = asdict(ControllerConfig())
+        return f"rg-controller {version('rg-controller')} aim-and-roll " + json.dumps(cfg, sort_keys=True, default=str)
+    except Exception as exc:  # noqa: BLE001 - recorded, not fatal for a fake runner
+        return f"unknown ({type(exc).__name__})"
+
+
+def sim_physics() -> dict[str, Any]:
+    try:
+        from rg_sim.mjcf import CONTROL_PERIOD_S, DEFAULT_TIMESTEP_S
+
+        return {"timestep_s": DEFAULT_TIMESTEP_S, "substeps": round(CONTROL_PERIOD_S / DEFAULT_TIMESTEP_S),
+                "control_period_s": CONTROL_PERIOD_S, "engine": _mujoco_version()}
+    except Exception as exc:  # noqa: BLE001
+        return {"timestep_s": None, "substeps": None, "error": f"{type(exc).__name__}: {exc}"}
+
+
+def _mujoco_version() -> str:
+    try:
+        import mujoco
+
+        return f"mujoco {mujoco.__version__}"
+    except Exception:  # noqa: BLE001
+        return "mujoco unknown"
+
+
+@dataclass(frozen=True)
+class DatagenConfig:
+    object_name: str
+    shards: int
+    pairs_per_shard: int = 256
+    rebalance: int = 2
+    """Noisy copies per positive (0: no rebalancing)."""
+    seed: int = 0
+    steps: int = DEFAULT_STEPS
+    processes: int = 2
+    sampling: PairSamplingConfig = field(default_factory=PairSamplingConfig)
+    pos_noise_m: float = REBALANCE_POS_NOISE_M
+    rot_noise_rad: float = REBALANCE_ROT_NOISE_RAD
+
+    def __post_init__(self) -> None:
+        if self.object_name in TRAINING_EXCLUDED:
+            raise ValueError(f"{self.object_name!r} is the unseen test object: no training data for it")
+        if self.shards < 0 or self.pairs_per_shard < 1 or self.rebalance < 0 or self.steps < 1:
+            raise ValueError("shards >= 0, pairs_per_shard >= 1, rebalance >= 0 and steps >= 1 are required")
+        if self.shards > REBALANCED_SHARD_OFFSET:
+            raise ValueError(f"at most {REBALANCED_SHARD_OFFSET} sampled shards")
+
+
+def _episode_seeds(cfg: DatagenConfig, shard_index: int, n: int) -> np.ndarray:
+    """Per-episode seeds: the episode ids (unique, deterministic; the sim seeds its reset with it)."""
+    return episode_ids(shard_index, n)
+
+
+def _write(out: Path, cfg: DatagenConfig, shard_index: int, source: str, starts: np.ndarray, goals: np.ndarray,
+           outcomes: Sequence[Outcome], parents: np.ndarray | None, physics: dict, ctl_version: str, wall_s: float) -> Path:
+    ids = episode_ids(shard_index, len(outcomes))
+    keep = np.array([o.ok for o in outcomes], dtype=bool)
+    kept = [o for o in outcomes if o.ok]
+    table = PairTable.build(
+        cfg.object_name,
+        np.array([o.start for o in kept]).reshape(-1, 7),
+        goals[keep],
+        np.array([o.label for o in kept], dtype=np.int8),
+        seeds=_episode_seeds(cfg, shard_index, len(outcomes))[keep],
+        episode_ids=ids[keep],
+        parent_episode=None if parents is None else parents[keep],
+        source=source,
+        steps=np.array([o.steps for o in kept], dtype=float),
+        pos_error_m=np.array([o.pos_error_m for o in kept], dtype=float),
+        orientation_error=np.array([o.orientation_error for o in kept], dtype=float),
+        slipped=np.array([o.reason == DROPPED for o in kept], dtype=object),
+        reason=np.array([o.reason for o in kept], dtype=object),
+        requested_start=starts[keep],
+    )
+    reasons = [o.why_not for o in outcomes if not o.ok]
+    meta = ShardMeta(
+        object=cfg.object_name, generator_seed=cfg.seed, controller_version=ctl_version, physics=physics,
+        shard_index=shard_index,
+        sampling={**asdict(cfg.sampling), "source": source, "pairs": len(outcomes),
+                  "rebalance_pos_noise_m": cfg.pos_noise_m, "rebalance_rot_noise_rad": cfg.rot_noise_rad,
+                  "episode_steps": cfg.steps},
+        extra={"grasp_failures": reasons.count("grasp_failed"), "unhealthy": reasons.count("unhealthy"),
+               "wall_s": round(wall_s, 2)},
+    )
+    return write_shard(out, table, meta)
+
+
+def generate(cfg: DatagenConfig, out: str | Path, runner: Runner = sim_runner, progress: bool = True,
+             log: Callable[[str], None] = print, physics: dict | None = None, ctl_version: str | None = None) -> dict[str, Any]:
+    """Write the missing shards of ``cfg`` into ``out``; returns counts of what was done."""
+    from tqdm import tqdm
+
+    out = Path(out)
+    physics = physics if physics is not None else sim_physics()
+    ctl_version = ctl_version if ctl_version is not None else controller_version()
+    done = completed_shards(out, cfg.object_name)
+    todo = [k for k in range(cfg.shards) if k not in done or (cfg.rebalance and REBALANCED_SHARD_OFFSET + k not in done)]
+    counts = {"sampled_shards": 0, "rebalanced_shards": 0, "episodes": 0, "positives": 0, "skipped_shards": cfg.shards - len(todo)}
+    if not todo:
+        log(f"{cfg.object_name}: all {cfg.shards} shards present in {out}")
+        return counts
+    bar = tqdm(total=None, unit="ep", desc=cfg.object_name, disable=not progress, file=sys.stderr)
+    try:
+        for k in todo:
+            rng = shard_rng(cfg.seed, cfg.object_name, k)
+            starts, goals = sample_pairs(rng, cfg.pairs_per_shard, cfg.sampling)
+            if k not in done:
+                bar.set_postfix(shard=str(k))
+                t0 = time.monotonic()
+                outcomes = runner(cfg.object_name, starts, goals, _episode_seeds(cfg, k, len(starts)), cfg.steps,
+                                  cfg.processes, bar.update)
+                path = _write(out, cfg, k, SOURCE_SAMPLED, starts, goals, outcomes, None, physics, ctl_version, time.monotonic() - t0)
+                counts["sampled_shards"] += 1
+                counts["episodes"] += len(outcomes)
+                counts["positives"] += sum(o.label for o in outcomes if o.ok)
+                log(f"{path.name}: {sum(o.ok for o in outcomes)} episodes, {sum(o.label for o in outcomes if o.ok)} reached")
+            if not cfg.rebalance or REBALANCED_SHARD_OFFSET + k in done:
+                continue
+            table, _ = read_shard(out / shard_name(cfg.object_name, k))
+            pos = np.flatnonzero(table.label == 1)
+            rb = REBALANCED_SHARD_OFFSET + k
+            rrng = shard_rng(cfg.seed, cfg.object_name, rb)
+            if len(pos):
+                s2, g2, parent = rebalance_pairs(rrng, table.start[pos], table.goal[pos], cfg.rebalance,
+                                                 cfg.pos_noise_m, cfg.rot_noise_rad, cfg.sampling)
+            else:
+                s2, g2, parent = np.zeros((0, 7)), np.zeros((0, 7)), np.zeros(0, dtype=np.int64)
+            bar.set_postfix(shard=str(rb))
+            t0 = time.monotonic()
+            outcomes = runner(cfg.object_name, s2, g2, _episode_seeds(cfg, rb, len(s2)), cfg.steps, cfg.processes,
+                              bar.update) if len(s2) else []
+            path = _write(out, cfg, rb, SOURCE_REBALANCED, s2, g2, outcomes, table.episode_id[pos][parent],
+                          physics, ctl_version, time.monotonic() - t0)
+            counts["rebalanced_shards"] += 1
+            counts["episodes"] += len(outcomes)
+            counts["positives"] += sum(o.label for o in outcomes if o.ok)
+            log(f"{path.name}: {sum(o.ok for o in outcomes)} episodes near {len(pos)} positives, "
+                f"{sum(o.label for o in outcomes if o.ok)} reached")
+    finally:
+        bar.close()
+    return counts
+
+
+def main(argv: list[str] | None = None) -> int:
+    p = argparse.ArgumentParser(prog="rg lab datagen", description=__doc__.split("\n\n")[0])
+    p.add_argument("--object", required=True, help="a training object's name")
+    p.add_argument("--out", required=True, help="dataset folder (shards are added; existing ones are kept)")
+    p.add_argument("--shards", type=int, required=True, help="sampled shards to have in the folder")
+    p.add_argument("--pairs-per-shard", type=int, default=256)
+    p.add_argument("--rebalance", type=int, default=2, help="noisy copies per positive (0: none)")
+    p.add_argument("--seed", type=int, default=0, help="generator seed (the same seed resumes the same run)")
+    p.add_argument("--steps", type=int, default=DEFAULT_STEPS, help="control-step budget per episode")
+    p.add_argument("--processes", type=int, default=2,
+                   help="worker processes (with --ray: actors, 0 = one per CPU of the cluster)")
+    p.add_argument("--ray", metavar="ADDRESS", default=None,
+                   help="run the episodes on Ray: 'auto' (the cluster this node joined with `ray start`), "
+                        "'ray://HOST:10001', or 'local' (start Ray here); default: a local process pool")
+    p.add_argument("--quiet", action="store_true")
+    a = p.parse_args(argv)
+    if a.processes < 0 or (a.processes == 0 and a.ray is None):
+        p.error("--processes must be >= 1 (0 only with --ray)")
+    cfg = DatagenConfig(a.object, a.shards, a.pairs_per_shard, a.rebalance, a.seed, a.steps, a.processes)
+    runner = sim_runner if a.ray is None else partial(sim_runner, ray_address=a.ray)
+    counts = generate(cfg, a.out, runner=runner, progress=not a.quiet)
+    print(json.dumps(counts))
+    return 0
+
+
+if __name__ == "__main__":
+    sys.exit(main())

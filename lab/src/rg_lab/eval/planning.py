@@ -1,0 +1,105 @@
+"""Planning the ablation's paths once per (object, pair, condition), in worker processes that
+each hold one copy of the model; and the check that a results folder may be resumed."""
+
+from __future__ import annotations
+
+import json
+import multiprocessing as mp
+import time
+from pathlib import Path
+
+from rg_common.geometry import Pose
+
+from .trials import UNIFIED
+
+
+# ------------------------------------------------------------------ planning
+def condition_model(obj: str, condition: str) -> str:
+    """The shipped model a planner condition uses for ``obj``."""
+    from rg_planner.learn.registry import model_for_object
+
+    model = UNIFIED if condition == "c2" else model_for_object(obj)
+    if model is None:
+        raise RuntimeError(f"no per-object model for {obj}")
+    return model
+
+
+def model_sha256(model: str) -> str:
+    from rg_lab.train.card import file_sha256
+    from rg_planner.learn.registry import model_path
+
+    return file_sha256(model_path(model))
+
+
+def check_resumable(out: Path, settings: dict, plans: dict) -> str | None:
+    """Why the trials in ``out`` cannot be resumed with these settings and models (None: they can)."""
+    path = out / "settings.json"
+    if path.exists():
+        old = json.loads(path.read_text())
+        for k in ("pairs", "repeats", "steps_per_waypoint", "seed", "quick"):
+            if k in old and old[k] != settings[k]:
+                return f"{path} was made with {k}={old[k]!r}, this run has {settings[k]!r}"
+        # folders from before the option existed stopped at the first unreached waypoint
+        if old.get("on_waypoint_failure", "stop") != settings["on_waypoint_failure"]:
+            return (f"{path} was made with on_waypoint_failure={old.get('on_waypoint_failure', 'stop')!r}, "
+                    f"this run has {settings['on_waypoint_failure']!r}")
+    for key, paths in plans.items():
+        if key.startswith("pairs/") or not paths:
+            continue
+        cond, obj = key.split("/", 1)
+        if paths[0].get("model_sha256") != model_sha256(condition_model(obj, cond)):
+            return f"the {cond} plans for {obj} in {out / 'plans.json'} were made with another {paths[0].get('model')!r} model"
+        if bool(paths[0].get("balanced_scores", False)) != settings["balanced_scores"]:
+            return f"the {cond} plans for {obj} were made with balanced_scores={paths[0].get('balanced_scores', False)}"
+        if paths[0].get("timeout_s") != settings["plan_timeout_s"]:
+            return f"the {cond} plans for {obj} were made with a {paths[0].get('timeout_s')} s planning budget"
+    return None
+
+
+def plan_paths(obj: str, pairs: list[tuple[Pose, Pose]], condition: str, timeout_s: float,
+               scorer=None, model: str | None = None, sha: str = "", processes: int = 1,
+               balanced_scores: bool = False) -> list[dict]:
+    """Waypoints (without the start) per pair for a planner condition, planned in ``processes``
+    worker processes (one torch thread and one copy of the model each). ``scorer``: injected
+    instead of the condition's shipped model (in this process; for tests)."""
+    jobs = [(obj, i, start.to_dict(), goal.to_dict(), timeout_s) for i, (start, goal) in enumerate(pairs)]
+    if scorer is None:
+        model = condition_model(obj, condition)
+        sha = model_sha256(model)
+        if processes > 1 and len(jobs) > 1:
+            with mp.get_context("spawn").Pool(min(processes, len(jobs)), initializer=_init_planner,
+                                              initargs=(model, balanced_scores)) as pool:
+                results = pool.map(_plan_one, jobs, chunksize=1)
+        else:
+            _init_planner(model, balanced_scores)
+            results = [_plan_one(j) for j in jobs]
+    else:
+        _PLANNER["scorer"] = scorer
+        results = [_plan_one(j) for j in jobs]
+    return [{"model": model, "model_sha256": sha, "balanced_scores": balanced_scores, **r} for r in results]
+
+
+_PLANNER: dict = {}
+
+
+def _init_planner(model: str, balanced_scores: bool = False) -> None:
+    import torch
+    from rg_planner.learn.registry import load_scorer
+
+    torch.set_num_threads(1)
+    _PLANNER["scorer"] = load_scorer(model, use_prior=not balanced_scores)
+
+
+def _plan_one(job: tuple) -> dict:
+    from rg_planner.core import PlannerConfig, plan
+
+    obj, i, start, goal, timeout_s = job
+    start = Pose.of(start["pos_m"], start["quat_wxyz"])
+    goal = Pose.of(goal["pos_m"], goal["quat_wxyz"])
+    t0 = time.perf_counter()
+    res = plan(start, goal, _PLANNER["scorer"], obj, PlannerConfig(timeout_s=timeout_s), seed=i)
+    wall = time.perf_counter() - t0
+    wps = [w.to_dict() for w in res.waypoints[1:]] if res.found else [goal.to_dict()]
+    return {"found": bool(res.found), "waypoints": wps, "planning_time_s": wall, "timeout_s": timeout_s,
+            "timed_out": bool(res.timed_out),
+            "edge_scores": [float(x) for x in res.edge_scores]}

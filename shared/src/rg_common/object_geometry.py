@@ -1,0 +1,233 @@
+"""Geometry of the known objects: convex parts, MJCF bodies and seeded surface samplers.
+
+Every object is a union of convex parts in its object frame (metres). A part is a box,
+optionally with rounded edges and corners (a box swept by a sphere of radius ``round_m``).
+The sim turns sharp boxes into MuJoCo ``box`` geoms (analytic collisions) and rounded boxes into
+convex ``mesh`` geoms with the vertices generated here (``rg_sim.mjcf``), so collisions, inertia,
+the planner's point clouds and the controller's contact geometry all use the same polytopes.
+
+Sizes come from :mod:`rg_common.objects` (the facts sheet); the inner details (wall
+thickness, floor height, handle shape, edge radius) were read off the authors' point clouds
+and are listed in ``model/README.md``. Single-part objects weigh ``SINGLE_PART_MASS_KG``;
+multi-part objects have density ``MULTI_PART_DENSITY_KG_M3`` (parts do not overlap, so the
+volume is counted once).
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass
+from functools import cache
+
+import numpy as np
+from scipy.spatial import ConvexHull
+
+from rg_common.objects import OBJECTS
+
+SINGLE_PART_MASS_KG = 0.08
+MULTI_PART_DENSITY_KG_M3 = 500.0
+ROUND_SEGMENTS = 4
+"""Angular segments per quarter circle of a rounded edge (facet error R(1-cos(pi/16)) ~ 2% of R)."""
+INSIDE_TOL_M = 1e-7
+"""A sampled point this close to (or inside) another part lies on an internal face and is dropped."""
+SIZE_TOL_M = 1.5e-3
+"""The model's bounding box must match the facts sheet's size to within this."""
+
+
+@dataclass(frozen=True)
+class Part:
+    """A convex part: box of half extents ``half_m`` centred at ``centre_m`` (axis aligned)."""
+
+    centre_m: tuple[float, float, float]
+    half_m: tuple[float, float, float]
+    round_m: float = 0.0
+
+    @property
+    def rounded(self) -> bool:
+        return self.round_m > 0.0
+
+    def vertices(self) -> np.ndarray:
+        """Vertices of the convex polytope (in the object frame)."""
+        c = np.asarray(self.centre_m)
+        h = np.asarray(self.half_m)
+        if not self.rounded:
+            signs = np.array([[sx, sy, sz] for sx in (-1, 1) for sy in (-1, 1) for sz in (-1, 1)], dtype=float)
+            return c + signs * h
+        return c + _rounded_box_vertices(tuple(h), self.round_m)
+
+    def volume_m3(self) -> float:
+        return float(_hull(self).volume)
+
+
+def _rounded_box_vertices(half: tuple[float, float, float], r: float) -> np.ndarray:
+    inner = np.asarray(half) - r
+    if np.any(inner < 0):
+        raise ValueError(f"rounding radius {r} exceeds half extents {half}")
+    n = ROUND_SEGMENTS
+    ang = np.linspace(0.0, 0.5 * math.pi, n + 1)
+    octant = np.array([[math.sin(p) * math.cos(t), math.sin(p) * math.sin(t), math.cos(p)] for p in ang for t in ang])
+    octant = np.unique(np.round(octant, 12), axis=0)
+    pts = []
+    for sx in (-1, 1):
+        for sy in (-1, 1):
+            for sz in (-1, 1):
+                s = np.array([sx, sy, sz], dtype=float)
+                pts.append(s * inner + s * octant * r)
+    return np.unique(np.round(np.concatenate(pts), 12), axis=0)
+
+
+@cache
+def _hull(part: Part) -> ConvexHull:
+    return ConvexHull(part.vertices())
+
+
+@dataclass(frozen=True)
+class ObjectModel:
+    name: str
+    parts: tuple[Part, ...]
+
+    @property
+    def multi_part(self) -> bool:
+        return len(self.parts) > 1
+
+    def volume_m3(self) -> float:
+        return sum(p.volume_m3() for p in self.parts)
+
+    def mass_kg(self) -> float:
+        return MULTI_PART_DENSITY_KG_M3 * self.volume_m3() if self.multi_part else SINGLE_PART_MASS_KG
+
+    def bounds_m(self) -> tuple[np.ndarray, np.ndarray]:
+        v = np.concatenate([p.vertices() for p in self.parts])
+        return v.min(axis=0), v.max(axis=0)
+
+    def size_m(self) -> np.ndarray:
+        lo, hi = self.bounds_m()
+        return hi - lo
+
+    def inside(self, points: np.ndarray, exclude: int | None = None, tol_m: float = INSIDE_TOL_M) -> np.ndarray:
+        """True for points inside or on any part (optionally ignoring part ``exclude``)."""
+        pts = np.asarray(points, dtype=float)
+        out = np.zeros(len(pts), dtype=bool)
+        for i, p in enumerate(self.parts):
+            if i == exclude:
+                continue
+            eq = _hull(p).equations  # n . x + d <= 0 inside
+            out |= np.max(pts @ eq[:, :3].T + eq[:, 3], axis=1) <= tol_m
+        return out
+
+    def sample_surface(self, n: int, seed: int) -> np.ndarray:
+        """``n`` points uniformly (by area) on the outer surface, object frame, metres.
+
+        Seeded and deterministic; internal faces between touching parts are excluded.
+        """
+        if n <= 0:
+            raise ValueError("n must be positive")
+        rng = np.random.default_rng(seed)
+        tris = []
+        owner = []
+        for i, p in enumerate(self.parts):
+            h = _hull(p)
+            tris.append(h.points[h.simplices])
+            owner.append(np.full(len(h.simplices), i))
+        tri = np.concatenate(tris)
+        own = np.concatenate(owner)
+        area = 0.5 * np.linalg.norm(np.cross(tri[:, 1] - tri[:, 0], tri[:, 2] - tri[:, 0]), axis=1)
+        prob = area / area.sum()
+        got: list[np.ndarray] = []
+        count = 0
+        while count < n:
+            m = max(2 * (n - count), 256)
+            k = rng.choice(len(tri), size=m, p=prob)
+            u, v = rng.random(m), rng.random(m)
+            flip = u + v > 1.0
+            u[flip], v[flip] = 1.0 - u[flip], 1.0 - v[flip]
+            t = tri[k]
+            pts = t[:, 0] + u[:, None] * (t[:, 1] - t[:, 0]) + v[:, None] * (t[:, 2] - t[:, 0])
+            keep = np.ones(m, dtype=bool)
+            if self.multi_part:
+                for i in range(len(self.parts)):
+                    sel = own[k] == i
+                    if sel.any():
+                        keep[sel] = ~self.inside(pts[sel], exclude=i)
+            got.append(pts[keep])
+            count += int(keep.sum())
+        return np.concatenate(got)[:n]
+
+
+def _box(lo, hi, round_m: float = 0.0) -> Part:
+    lo, hi = np.asarray(lo, float), np.asarray(hi, float)
+    c = tuple(float(x) for x in np.round(0.5 * (lo + hi), 9))
+    h = tuple(float(x) for x in np.round(0.5 * (hi - lo), 9))
+    return Part(c, h, round_m)  # type: ignore[arg-type]
+
+
+def _open_box(outer_half: float, wall_m: float, z_bottom: float, z_top: float, z_floor: float) -> list[Part]:
+    """A square cup: a floor slab and four walls that do not overlap (for density-based mass)."""
+    o, i = outer_half, outer_half - wall_m
+    return [
+        _box((-o, -o, z_bottom), (o, o, z_floor)),
+        _box((-o, -o, z_floor), (-i, o, z_top)),
+        _box((i, -o, z_floor), (o, o, z_top)),
+        _box((-i, -o, z_floor), (i, -i, z_top)),
+        _box((-i, i, z_floor), (i, o, z_top)),
+    ]
+
+
+def _handle(y0: float, y1: float, z0: float, z1: float, half_width_m: float, bar_m: float, arm_m: float) -> list[Part]:
+    """A C-shaped handle on +y: lower arm, upper arm and the bar joining them."""
+    w = half_width_m
+    return [
+        _box((-w, y0, z0), (w, y1 - bar_m, z0 + arm_m)),
+        _box((-w, y0, z1 - arm_m), (w, y1 - bar_m, z1)),
+        _box((-w, y1 - bar_m, z0), (w, y1, z1)),
+    ]
+
+
+# Measured on the authors' clouds (see model/README.md).
+EDGE_ROUND_M = 0.008
+RECTANGULAR_EDGE_ROUND_M = 0.006
+CUBE_OPENING_WALL_M = 0.010
+CUBE_OPENING_FLOOR_Z_M = -0.014
+MUG_WALL_M = 0.008
+MUG_Z_M = (-0.040, 0.0364)
+MUG_FLOOR_Z_M = -0.025
+MUG_HANDLE = dict(y0=0.034, y1=0.056, z0=-0.019, z1=0.025, half_width_m=0.005, bar_m=0.006, arm_m=0.007)
+PRISM_BODY_Y_M = (-0.036, 0.036)
+PRISM_BODY_Z_M = (-0.0420, 0.0405)
+PRISM_HANDLE = dict(y0=0.036, y1=0.056, z0=-0.021, z1=0.026, half_width_m=0.005, bar_m=0.006, arm_m=0.007)
+
+
+def _centred_box(name: str, round_m: float) -> list[Part]:
+    h = np.asarray(OBJECTS[name].size_m) / 2
+    return [_box(-h, h, round_m)]
+
+
+def _build(name: str) -> ObjectModel:
+    if name in ("cube", "rectangular2"):
+        parts = _centred_box(name, EDGE_ROUND_M)
+    elif name == "rectangular":
+        parts = _centred_box(name, RECTANGULAR_EDGE_ROUND_M)
+    elif name == "cube_w_opening":
+        o = OBJECTS[name].size_m[0] / 2
+        parts = _open_box(o, CUBE_OPENING_WALL_M, -o, o, CUBE_OPENING_FLOOR_Z_M)
+    elif name == "mug":
+        o = OBJECTS[name].size_m[0] / 2
+        parts = _open_box(o, MUG_WALL_M, MUG_Z_M[0], MUG_Z_M[1], MUG_FLOOR_Z_M) + _handle(**MUG_HANDLE)
+    elif name == "prism_w_handle":
+        hx = OBJECTS[name].size_m[0] / 2
+        body = _box((-hx, PRISM_BODY_Y_M[0], PRISM_BODY_Z_M[0]), (hx, PRISM_BODY_Y_M[1], PRISM_BODY_Z_M[1]), EDGE_ROUND_M)
+        parts = [body] + _handle(**PRISM_HANDLE)
+    else:
+        raise KeyError(f"unknown object {name!r}; known: {', '.join(OBJECTS)}")
+    return ObjectModel(name, tuple(parts))
+
+
+@cache
+def object_model(name: str) -> ObjectModel:
+    """The geometry of a known object (raises KeyError for unknown names)."""
+    return _build(name)
+
+
+def sample_surface(name: str, n: int = 1024, seed: int = 0) -> np.ndarray:
+    """Seeded surface point cloud of a known object in its object frame (n x 3, metres)."""
+    return object_model(name).sample_surface(n, seed)

@@ -1,0 +1,95 @@
+"""Object geometry and the surface sampler."""
+
+from __future__ import annotations
+
+import numpy as np
+import pytest
+
+from rg_common.objects import OBJECT_NAMES, OBJECTS
+from rg_common import object_geometry as ob
+
+
+@pytest.mark.parametrize("name", OBJECT_NAMES)
+def test_size_matches_facts_sheet(name):
+    np.testing.assert_allclose(ob.object_model(name).size_m(), OBJECTS[name].size_m, atol=ob.SIZE_TOL_M)
+
+
+def test_masses():
+    for name in OBJECT_NAMES:
+        m = ob.object_model(name)
+        if m.multi_part:
+            assert m.mass_kg() == pytest.approx(ob.MULTI_PART_DENSITY_KG_M3 * m.volume_m3())
+        else:
+            assert m.mass_kg() == ob.SINGLE_PART_MASS_KG
+    assert ob.object_model("cube_w_opening").multi_part and ob.object_model("mug").multi_part
+    # the open cube is the cube minus its 48 mm pocket
+    vol = 0.068 ** 3 - 0.048 * 0.048 * 0.048
+    assert ob.object_model("cube_w_opening").volume_m3() == pytest.approx(vol, rel=1e-6)
+
+
+def test_rounded_cube_volume_is_the_swept_box():
+    r, h = ob.EDGE_ROUND_M, 0.034
+    i = h - r
+    # volume of a box swept by a sphere: inner box + 6 slabs + 12 quarter cylinders + 8 octants
+    exact = (2 * i) ** 3 + 6 * (2 * i) ** 2 * r + 12 * (2 * i) * np.pi * r * r / 4 + 4 / 3 * np.pi * r ** 3
+    assert ob.object_model("cube").volume_m3() == pytest.approx(exact, rel=5e-3)
+
+
+@pytest.mark.parametrize("name", OBJECT_NAMES)
+def test_sampler_is_seeded_and_on_the_outer_surface(name):
+    a = ob.sample_surface(name, 512, seed=4)
+    b = ob.sample_surface(name, 512, seed=4)
+    c = ob.sample_surface(name, 512, seed=5)
+    assert a.shape == (512, 3)
+    np.testing.assert_array_equal(a, b)
+    assert not np.array_equal(a, c)
+    m = ob.object_model(name)
+    lo, hi = m.bounds_m()
+    assert np.all(a >= lo - 1e-9) and np.all(a <= hi + 1e-9)
+    # on the boundary of the union: inside (or on) some part, and outside every part when pushed out a bit
+    assert np.all(m.inside(a, tol_m=1e-7))
+    for p in a[:64]:
+        probe = p + 1e-4 * np.stack([np.eye(3), -np.eye(3)]).reshape(6, 3)
+        assert not np.all(m.inside(probe, tol_m=-1e-9)), "a sample lies strictly inside the object"
+
+
+def test_open_cube_has_no_samples_on_internal_faces():
+    pts = ob.sample_surface("cube_w_opening", 4000, seed=0)
+    # the floor slab's top under the walls and the walls' faces inside the slab are internal
+    o, w, zf = 0.034, ob.CUBE_OPENING_WALL_M, ob.CUBE_OPENING_FLOOR_Z_M
+    linf = np.max(np.abs(pts[:, :2]), axis=1)
+    under_walls = (np.abs(pts[:, 2] - zf) < 1e-9) & (linf > o - w + 1e-6)
+    assert not under_walls.any()
+    in_slab = (pts[:, 2] < zf - 1e-6) & (np.abs(linf - (o - w)) < 1e-9)
+    assert not in_slab.any()
+    # the pocket's floor and the inner walls are there
+    assert ((np.abs(pts[:, 2] - zf) < 1e-9) & (linf < o - w)).sum() > 50
+
+
+def test_chamfer_of_identical_clouds_is_zero_and_symmetric():
+    from rg_lab.studies.chamfer import chamfer_m
+
+    a = ob.sample_surface("cube", 300, 0)
+    b = ob.sample_surface("mug", 300, 0)
+    assert chamfer_m(a, a) == 0.0
+    assert chamfer_m(a, b) == pytest.approx(chamfer_m(b, a))
+
+
+def test_chamfer_against_the_authors_clouds():
+    """The handouts' clouds (../shared beside the checkout, or $RG_AUTHORS_CLOUDS)."""
+    from rg_lab.studies.chamfer import compare, default_data_dir
+
+    rows = compare(default_data_dir(), seed=0)
+    assert {(r["split"], r["object"]) for r in rows} >= {("train", n) for n in ("cube", "cube_w_opening", "mug", "rectangular", "rectangular2")}
+    for r in rows:
+        # within a millimetre of what sampling alone gives (1.5 mm for the noisier test clouds)
+        assert r["chamfer_mm"] < r["sampling_floor_mm"] + (1.0 if r["split"] == "train" else 1.5), r
+        if r["split"] == "train":
+            assert abs(r["their_bbox_centre_mm"][0]) < 0.1  # their frame is centred in x like ours
+
+
+def test_chamfer_command_fails_clearly_without_data(tmp_path, capsys):
+    from rg_lab.studies.chamfer import main
+
+    assert main(["--data", str(tmp_path / "missing")]) == 2
+    assert "not found" in capsys.readouterr().err

@@ -1,0 +1,112 @@
+"""``rg eval --quick``: the ablation command end to end at CI size."""
+
+from __future__ import annotations
+
+import csv
+import json
+import subprocess
+import sys
+
+
+def test_eval_quick_writes_table_figure_and_recordings_and_resumes(tmp_path):
+    out = tmp_path / "ablation"
+    cmd = [sys.executable, "-m", "rg_stack", "eval", "--quick", "--processes", "1", "--out", str(out)]
+    run = subprocess.run(cmd, capture_output=True, text=True, timeout=600)
+    assert run.returncode == 0, run.stdout + run.stderr
+    rows = [json.loads(line) for line in (out / "results.jsonl").read_text().splitlines()]
+    # E (unseen) has no per-object model: no condition 1 for it
+    assert {(r["object"], r["condition"]) for r in rows} == {
+        ("cube", "c1"), ("cube", "c2"), ("cube", "c3"), ("prism_w_handle", "c2"), ("prism_w_handle", "c3")}
+    for r in rows:
+        assert r["grasp_ok"] and 0 < r["steps"] <= 150 * r["waypoints"]
+        assert r["success"] == (r["pos_error_m"] < 0.005 and r["orientation_error"] < 0.05)
+        assert r["condition"] != "c3" or r["waypoints"] == 1  # straight to the goal
+    plans = json.loads((out / "plans.json").read_text())
+    assert plans["c1/cube"][0]["model"] == "cube" and plans["c2/prism_w_handle"][0]["model"] == "unified"
+    for key in ("c1/cube", "c2/cube", "c2/prism_w_handle"):
+        p = plans[key][0]
+        assert len(p["model_sha256"]) == 64
+        if p["found"]:  # the path ends at the goal
+            assert p["waypoints"][-1] == plans[f"pairs/{key.split('/')[1]}"][0][1]
+    table = list(csv.DictReader((out / "results.csv").open()))
+    assert len(table) == 5 and {t["label"] for t in table} == {"A", "E"}
+    assert (out / "fig6.png").stat().st_size > 10_000
+    assert (out / "trial_cube_c3.rrd").exists() and (out / "trial_cube_c2.rrd").exists()
+    assert "| A cube | c3 | 1 |" in (out / "summary.md").read_text()
+    # resumable: a second run finds every trial done and runs none
+    again = subprocess.run(cmd, capture_output=True, text=True, timeout=300)
+    assert again.returncode == 0 and "5 trials done, 0 to run" in again.stdout, again.stdout + again.stderr
+    # ... but plans made with other weights are not mixed with this model's
+    plans["c2/cube"][0]["model_sha256"] = "0" * 64
+    (out / "plans.json").write_text(json.dumps(plans))
+    stale = subprocess.run(cmd, capture_output=True, text=True, timeout=300)
+    assert stale.returncode == 2 and "cannot resume" in stale.stdout and "c2 plans for cube" in stale.stdout
+
+
+def test_plan_paths_records_found_paths_ending_at_the_goal():
+    """A planner condition's plans as the trials use them: without the start, ending at the
+    goal, with the edge scores (an always-reachable scorer, so every pair has a path)."""
+    from rg_common.geometry import Pose, quat_from_axis_angle
+    from rg_planner.core.scorer import ConstantScorer
+    from rg_lab.eval.planning import plan_paths
+
+    start = Pose.identity()
+    goal = Pose.of([0.004, 0.0, 0.0], quat_from_axis_angle([0, 0, 1], 1.0))
+    plans = plan_paths("cube", [(start, goal)], "c2", 3.0, scorer=ConstantScorer(1.0), model="const", sha="x")
+    (p,) = plans
+    assert p["found"] and p["model"] == "const" and p["waypoints"][-1] == goal.to_dict()
+    assert p["waypoints"][0] != start.to_dict() and len(p["edge_scores"]) == len(p["waypoints"])
+    assert all(s == 1.0 for s in p["edge_scores"])
+
+
+def test_a_planner_success_is_simulated_again_and_recorded_with_its_waypoints(tmp_path):
+    """Fig. 7 recordings: the successful planner trial is re-run (same seeds) and written with
+    the object's trajectory and the planned waypoints."""
+    import argparse
+
+    from rerun.chunk import RrdReader
+    from rg_common.geometry import Pose, quat_from_axis_angle
+    from rg_planner.core.scorer import ConstantScorer
+    from rg_lab.eval.evaluate import record_planner_successes
+    from rg_lab.eval.planning import plan_paths
+
+    start = Pose.identity()
+    goal = Pose.of([0.003, 0.0, 0.0], quat_from_axis_angle([0, 0, 1], 0.4))
+    plans = {"c2/cube": plan_paths("cube", [(start, goal)], "c2", 3.0, scorer=ConstantScorer(1.0), model="const")}
+    rows = [{"object": "cube", "condition": "c2", "pair": 0, "repeat": 0, "plan_found": True, "success": True},
+            {"object": "cube", "condition": "c3", "pair": 0, "repeat": 0, "plan_found": False, "success": True}]
+    args = argparse.Namespace(seed=0, steps_per_waypoint=30, on_waypoint_failure="next")
+    written = record_planner_successes(rows, {"cube": [(start, goal)]}, plans, args, tmp_path)
+    assert written == [tmp_path / "trial_cube_c2_success.rrd"]
+    paths = {str(c.entity_path) for c in RrdReader(str(written[0])).stream().to_chunks()}
+    assert {"/waypoints", "/object", "/trajectory"} <= paths, paths
+    # already there: not simulated again
+    assert record_planner_successes(rows, {"cube": [(start, goal)]}, plans, args, tmp_path) == []
+
+
+def test_plans_made_with_other_score_semantics_are_not_resumed(tmp_path):
+    from rg_lab.eval.planning import check_resumable, model_sha256
+
+    plans = {"c2/cube": [{"model": "unified", "model_sha256": model_sha256("unified"), "balanced_scores": False,
+                          "timeout_s": 30.0}]}
+    settings = {"pairs": 5, "repeats": 5, "steps_per_waypoint": 600, "seed": 0, "quick": False,
+                "plan_timeout_s": 30.0, "balanced_scores": False, "on_waypoint_failure": "next"}
+    assert check_resumable(tmp_path, settings, plans) is None
+    assert "balanced_scores" in check_resumable(tmp_path, {**settings, "balanced_scores": True}, plans)
+    assert "30.0 s planning budget" in check_resumable(tmp_path, {**settings, "plan_timeout_s": 10.0}, plans)
+
+
+def test_trials_run_with_another_waypoint_failure_mode_are_not_resumed(tmp_path):
+    import json
+
+    from rg_lab.eval.planning import check_resumable
+
+    settings = {"pairs": 5, "repeats": 5, "steps_per_waypoint": 600, "seed": 0, "quick": False,
+                "plan_timeout_s": 30.0, "balanced_scores": False, "on_waypoint_failure": "next"}
+    (tmp_path / "settings.json").write_text(json.dumps({**settings, "on_waypoint_failure": "goal"}))
+    assert "on_waypoint_failure='goal'" in check_resumable(tmp_path, settings, {})
+    # a folder from before the option existed ended trials at the first unreached waypoint
+    old = {k: v for k, v in settings.items() if k != "on_waypoint_failure"}
+    (tmp_path / "settings.json").write_text(json.dumps(old))
+    assert "on_waypoint_failure='stop'" in check_resumable(tmp_path, settings, {})
+    assert check_resumable(tmp_path, {**settings, "on_waypoint_failure": "stop"}, {}) is None
