@@ -55,6 +55,7 @@ def test_palm_linkage_is_feasible_and_folds_flat():
     assert np.all(L.jacobian(np.linspace(L.t_low_rad, L.t_high_rad, 50)) > 0), "monotonic over the stroke"
 
 
+@pytest.mark.slow
 def test_optimiser_finds_no_better_than_the_used_linkage_by_more_than_rounding():
     best = opt.optimise(starts=4, seed=0)
     assert opt.feasible(best)

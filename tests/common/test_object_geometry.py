@@ -75,6 +75,7 @@ def test_chamfer_of_identical_clouds_is_zero_and_symmetric():
     assert chamfer_m(a, b) == pytest.approx(chamfer_m(b, a))
 
 
+@pytest.mark.slow
 def test_chamfer_against_the_authors_clouds():
     """The handouts' clouds (../shared beside the checkout, or $RG_AUTHORS_CLOUDS)."""
     from rg_lab.studies.chamfer import compare, default_data_dir

@@ -55,13 +55,6 @@ BEYOND_REACH = Pose.of([0.04, 0.0, 0.0], [1, 0, 0, 0])
 CFG = ControllerConfig(max_steps=600)
 
 
-@pytest.fixture(scope="module")
-def sim():
-    from rg_sim.sim import HandSim
-
-    return HandSim("cube")
-
-
 def _run(sim, waypoints_after_reset, execution: ExecutionConfig) -> WaypointPolicy:
     from rg_lab.batch import EpisodeSpec, run_episode
 
@@ -73,6 +66,7 @@ def _run(sim, waypoints_after_reset, execution: ExecutionConfig) -> WaypointPoli
     return policy
 
 
+@pytest.mark.slow
 def test_the_policy_passes_an_unreachable_waypoint_and_reaches_the_goal(sim):
     policy = _run(sim, (BEYOND_REACH, None), NEXT)  # None: back to the settled start
     (i0, t0, n0), (i1, t1, n1) = policy.outcomes
@@ -84,6 +78,7 @@ def test_the_policy_passes_an_unreachable_waypoint_and_reaches_the_goal(sim):
     assert policy.total_steps == n0 + n1
 
 
+@pytest.mark.slow
 def test_stop_mode_ends_at_the_unreachable_waypoint(sim):
     policy = _run(sim, (BEYOND_REACH, None), STOP)
     assert [i for i, _, _ in policy.outcomes] == [0]
@@ -91,6 +86,7 @@ def test_stop_mode_ends_at_the_unreachable_waypoint(sim):
     assert (policy.reached_waypoints, policy.passed_waypoints) == (0, 0)
 
 
+@pytest.mark.slow
 def test_goal_mode_skips_the_rest_of_the_path(sim):
     other_side = Pose.of([-0.04, 0.0, 0.0], [1, 0, 0, 0])
     policy = _run(sim, (BEYOND_REACH, other_side, None), GOAL)

@@ -13,7 +13,6 @@ tolerance, and a stuck test that ended a recovering translation at step 100.
 from __future__ import annotations
 
 import pytest
-import rg_sim.sim as sim_module
 from rg_common.geometry import Pose, pose_errors
 from rg_controller.core import ControllerConfig, Termination, init_state, step
 
@@ -24,11 +23,6 @@ DELAY_FRACTION = 0.5
 """Command latency as a fraction of the control period."""
 
 GOALS = ACCEPTANCE_GOALS
-
-
-@pytest.fixture(scope="module")
-def sim():
-    return sim_module.HandSim()
 
 
 def _episode(sim, goal: Pose, delay: int):

@@ -67,6 +67,7 @@ def _reset(s, obj="cube") -> ResetReply:
     return reply
 
 
+@pytest.mark.slow
 @pytest.mark.parametrize("name", sorted(GOALS))
 def test_cube_reaches_goal_from_the_centre(stack, name):
     _, s, _ = stack
@@ -89,6 +90,7 @@ def test_goal_outside_the_workspace_is_refused(stack):
     assert msgpack.unpackb(replies[0].err.payload.to_bytes())["error"] == "bad_quaternion"
 
 
+@pytest.mark.slow
 def test_sim_stopped_mid_motion_stops_commands_and_a_restarted_sim_is_served(stack):
     ep, s, procs = stack
     _reset(s)
@@ -138,6 +140,7 @@ BEYOND_REACH = Pose.of([0.04, 0.0, 0.0], [1, 0, 0, 0])
 """Twice the workspace's half extent along x: the fingers cannot push the cube there."""
 
 
+@pytest.mark.slow
 def test_a_planned_waypoint_that_cannot_be_reached_is_passed_on_the_way_to_the_goal(stack):
     """The test plays the planner (a real queryable on srv/plan) with a path through a waypoint
     beyond the hand's reach: the controller gives it up (stuck or timed out), drives on to the

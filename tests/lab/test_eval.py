@@ -2,12 +2,14 @@
 
 from __future__ import annotations
 
+import pytest
 import csv
 import json
 import subprocess
 import sys
 
 
+@pytest.mark.slow
 def test_eval_quick_writes_table_figure_and_recordings_and_resumes(tmp_path):
     out = tmp_path / "ablation"
     cmd = [sys.executable, "-m", "rg_stack", "eval", "--quick", "--processes", "1", "--out", str(out)]

@@ -39,6 +39,7 @@ def trained(tmp_path_factory):
     return {"root": root, "data": data, "models": models, "runs": runs, "argv": argv}
 
 
+@pytest.mark.slow
 def test_train_all_writes_a_complete_sidecar_and_the_card(trained):
     models = trained["models"]
     side = json.loads((models / "cube.json").read_text())
@@ -190,6 +191,7 @@ def test_fresh_metrics_counts_are_consistent():
     assert none["precision"] is None and none["auc"] is None and "precision undefined" in none["note"]
 
 
+@pytest.mark.slow
 def test_fresh_simulates_scores_and_writes_json(trained):
     """Four fresh pairs of 20 control steps through datagen's episodes in the real simulator."""
     import importlib; importlib.import_module("rg_lab.batch")  # always installed in the workspace: fail, never skip

@@ -115,6 +115,7 @@ def test_real_simulator_smoke(tmp_path):
     assert np.all(ds.table.steps <= 21)
 
 
+@pytest.mark.slow
 def test_ray_backend_gives_the_process_pools_episodes(tmp_path):
     """`--ray local`: the same command on a Ray started in its process (a real Ray runtime, one
     actor per CPU) writes the same shard as the local process pool: same settled starts, labels,

@@ -80,6 +80,7 @@ def test_model_card_is_present_and_current():
         f"{card} is out of date with the sidecars: rg lab card --models {MODELS_DIR}")
 
 
+@pytest.mark.slow
 @pytest.mark.parametrize("name", SHIPPED)
 def test_shipped_model_reproduces_its_validation_metrics(name):
     pt = MODELS_DIR / f"{name}{registry.MODEL_SUFFIX}"

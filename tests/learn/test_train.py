@@ -98,6 +98,7 @@ def _synthetic(folder, n, seed, shard=0):
     return s, g, label
 
 
+@pytest.mark.slow
 def test_pipeline_learns_a_known_rule(tmp_path):
     """Data on disk -> CLI training -> model file + sidecar -> registry -> scorer: the scorer
     separates a fresh, independently labelled test set."""

@@ -82,6 +82,7 @@ def _totals(queries, config):
             float(np.mean([len(r.waypoints) - 1 for r in found])) if found else math.inf)
 
 
+@pytest.mark.slow
 def test_goal_bias_and_rejection_shorten_planning():
     queries = random_queries(20, seed=7, min_rot_rad=math.radians(60), max_rot_rad=math.radians(120))
     base = dataclasses.replace(FAST, max_iterations=200)
@@ -119,6 +120,7 @@ def test_timeout_on_the_injected_clock():
     assert again.iterations == r.iterations
 
 
+@pytest.mark.slow
 def test_scorer_calls_per_iteration_bounded_by_directions_plus_one():
     start, goal = Pose.identity(), Pose.of((0.01, -0.01, 0.0), quat_from_axis_angle([1, 1, 0], math.radians(170)))
     scorer = ThresholdScorer(math.radians(25.0), 0.007)  # hard: many iterations

@@ -3,6 +3,7 @@ start without a scorer, before touching Zenoh."""
 
 from __future__ import annotations
 
+import pytest
 import re
 import subprocess
 import sys
@@ -30,6 +31,7 @@ def run_snippet(code: str, ep: str) -> str:
     return r.stdout
 
 
+@pytest.mark.slow
 def test_synthetic_service_answers_and_stops_on_sigterm():
     with router() as ep, client(ep) as s:
         proc = spawn(python_module("rg_planner", "--scorer", "synthetic", "--hand", HAND, "--connect", ep,
@@ -55,6 +57,7 @@ def test_synthetic_service_answers_and_stops_on_sigterm():
         assert "SYNTHETIC" in out and "planner stopped" in out
 
 
+@pytest.mark.slow
 def test_missing_model_fails_at_start_with_a_hint():
     # no router anywhere: the scorer is set up before any session is opened
     r = subprocess.run(python_module("rg_planner", "--model", "no-such-model", "--connect", "tcp/127.0.0.1:9"),

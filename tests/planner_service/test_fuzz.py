@@ -188,6 +188,7 @@ class Tally:
             self.internal.append(f"{name}: {err['detail'][:120]}")
 
 
+@pytest.mark.slow
 def test_fuzz_never_stops_the_service(svc):
     tally = Tally()
     # the big and the deep one at a time (megabytes in flight at once congest a loaded machine's

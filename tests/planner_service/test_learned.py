@@ -41,6 +41,7 @@ def env_models(models_dir, monkeypatch):
     return models_dir
 
 
+@pytest.mark.slow
 def test_registry_scorer_through_the_handler(env_models):
     prov = ScorerProvider.learned()
     model = prov.models["unified"]
@@ -57,6 +58,7 @@ def test_registry_scorer_through_the_handler(env_models):
         assert all(0.0 <= s <= 1.0 for s in reply.scores)
 
 
+@pytest.mark.slow
 def test_learned_service_starts_and_answers(models_dir):
     from rg_planner.learn import registry
 

@@ -3,6 +3,7 @@ own reader (``rerun.chunk.RrdReader``)."""
 
 from __future__ import annotations
 
+import pytest
 import math
 import subprocess
 import time
@@ -43,6 +44,7 @@ def close_to(got_ns: list[int], want_s: list[float]) -> bool:
     return len(got_ns) == len(want_s) and all(abs(g - w * NS_PER_S) <= STAMP_TOL_NS for g, w in zip(sorted(got_ns), sorted(want_s)))
 
 
+@pytest.mark.slow
 def test_recording_of_real_zenoh_traffic(tmp_path):
     out = tmp_path / "rec.rrd"
     log_path = tmp_path / "recorder.log"
@@ -119,6 +121,7 @@ def test_recording_of_real_zenoh_traffic(tmp_path):
     assert notes[-1].startswith("stopped:") and f"{N_ROLLERS + M_POSES} ok" in notes[-1], notes
 
 
+@pytest.mark.slow
 def test_stop_deadline_counts_unwritten_samples(tmp_path):
     """In-process: a backlog that cannot be written before the stop deadline is counted and
     noted in the recording, and the file is still complete."""

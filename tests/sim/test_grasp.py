@@ -11,16 +11,10 @@ from rg_common import hand
 from rg_common.geometry import Pose, quat_angle_between, quat_conj, quat_from_axis_angle, quat_mul, quat_to_rotvec
 from rg_common.objects import TRAINING_OBJECTS
 from rg_common import object_geometry as ob
-from rg_sim.sim import HandSim
 
 HOLD_S = 5.0
 HOLD_POS_TOL_M = 0.002
 HOLD_ROT_TOL_RAD = math.radians(2.0)
-
-
-@pytest.fixture(scope="module")
-def sim():
-    return HandSim("cube")
 
 
 @pytest.mark.parametrize("name", TRAINING_OBJECTS)

@@ -100,6 +100,7 @@ def _get(client, key, payload: bytes, timeout_s: float = 10.0):
     return replies[0]
 
 
+@pytest.mark.slow
 def test_state_stream_shape_and_rate(stack):
     w = stack["state"]
     m = w.latest

@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import pytest
 import subprocess
 import sys
 
@@ -10,6 +11,7 @@ from rerun.chunk import RrdReader
 from tests.zenoh_helpers import endpoint, free_port
 
 
+@pytest.mark.slow
 def test_rg_demo_succeeds_and_writes_a_recording(tmp_path):
     rrd = tmp_path / "demo.rrd"
     out = subprocess.run([sys.executable, "-m", "rg_stack", "demo", "--record", str(rrd), "--rate-factor", "2",

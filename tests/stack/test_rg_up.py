@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import pytest
 import os
 import re
 import subprocess
@@ -27,6 +28,7 @@ def _pid_alive(pid: int) -> bool:
         return False
 
 
+@pytest.mark.slow
 def test_rg_up_tokens_seen_by_outside_client_and_sigterm_leaves_nothing_behind():
     up = spawn(python_module("rg_stack", "up", "--only", "tracker"))
     lines: list[str] = []
@@ -54,6 +56,7 @@ def test_rg_up_tokens_seen_by_outside_client_and_sigterm_leaves_nothing_behind()
         stop(up)
 
 
+@pytest.mark.slow
 def test_rg_up_stops_everything_when_a_service_dies():
     # hand_io refuses to start (no hardware bridge yet): the stack must stop, not restart it
     up = subprocess.run(python_module("rg_stack", "up", "--only", "hand_io", "--listen", "tcp/127.0.0.1:17447"),
