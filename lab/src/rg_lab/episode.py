@@ -1,21 +1,6 @@
-"""One batch-simulation episode without Zenoh, and the per-process worker state.
-
-An episode: reset to (object, pose, seed) - place the object, close the hand, settle - then
-call a control callback once per control period (100 Hz) for up to ``steps`` periods and
-record the joint positions and the object pose after each period.
-
-    from rg_lab.batch import EpisodeSpec, run_episodes
-    trajs = run_episodes(specs, MyPolicyFactory(), processes=2)
-
-``policy_factory(spec)`` makes one policy per episode (so it can be seeded by the spec); a
-policy is called as ``policy(obs)`` with an :class:`Observation` and returns the 12 joint
-targets (hand.JOINT_NAMES order), or ``None`` to end the episode. Both must be picklable
-(module-level classes) when ``processes > 1``: each worker process keeps one HandSim.
-
-The control callback closes the loop, so ``mujoco.rollout`` (open-loop controls) does not
-apply; the physics substeps run in one ``mj_step(nstep=...)`` call and episodes are spread
-over processes (or over a Ray cluster: ``ray_address``, see ``ray_backend``).
-"""
+"""One batch-simulation episode without Zenoh (:func:`run_episode`), its spec, observation and
+trajectory types, and the per-process worker state that ``batch`` (process pool) and
+``ray_backend`` (Ray actors) share; usage and the policy protocol: :mod:`rg_lab.batch`."""
 
 from __future__ import annotations
 
