@@ -1,5 +1,6 @@
 """Wire codec: MessagePack for every payload, JSON accepted (and optionally answered) for
-the request/reply services.
+the request/reply services. msgspec encodes and decodes in C straight from and into the typed
+messages; :func:`rg_common.wire.validate` then applies the domain checks.
 
 ``decode`` raises only :class:`MessageError`, whatever the bytes.
 """
@@ -9,7 +10,7 @@ from __future__ import annotations
 import json
 from typing import TypeVar
 
-import msgpack
+import msgspec
 
 from . import keys
 from .errors import MessageError
@@ -22,6 +23,7 @@ from .messages import (
     ProgressEvent,
     RollerState,
 )
+from .wire import JSON_ENCODER, MSGPACK_ENCODER, decoders, validate, wire_map
 
 MSGPACK_ENCODING = "application/msgpack"
 JSON_ENCODING = "application/json"
@@ -32,11 +34,11 @@ M = TypeVar("M", bound=Message)
 
 
 def encode(msg: Message) -> bytes:
-    return msgpack.packb(msg.to_wire(), use_bin_type=True)
+    return MSGPACK_ENCODER.encode(wire_map(msg))
 
 
 def encode_json(msg: Message) -> bytes:
-    return json.dumps(msg.to_wire(), separators=(",", ":")).encode()
+    return JSON_ENCODER.encode(wire_map(msg))
 
 
 def encode_as(msg: Message, want_json: bool) -> tuple[bytes, str]:
@@ -49,31 +51,45 @@ def is_json(payload: bytes) -> bool:
     return payload.lstrip()[:1] == b"{"
 
 
-def loads(payload: bytes | bytearray | memoryview) -> object:
-    """Parse bytes into a plain object (MessagePack, or JSON by the first-byte rule)."""
+def _checked_size(payload: bytes | bytearray | memoryview) -> bytes:
     data = bytes(payload)
     if len(data) > MAX_PAYLOAD_BYTES:
         raise MessageError(f"payload of {len(data)} bytes exceeds {MAX_PAYLOAD_BYTES}", "too_large")
     if not data:
         raise MessageError("empty payload", "malformed")
+    return data
+
+
+def loads(payload: bytes | bytearray | memoryview) -> object:
+    """Parse bytes into a plain object (MessagePack, or JSON by the first-byte rule)."""
+    data = _checked_size(payload)
     if is_json(data):
         try:
-            return json.loads(data)
+            return json.loads(data)  # not msgspec: a client's NaN must reach the finiteness check
         except RecursionError:
             raise MessageError("malformed JSON: nested too deeply", "malformed") from None
         except (ValueError, UnicodeDecodeError) as e:
             raise MessageError(f"malformed JSON: {e}", "malformed") from None
     try:
-        return msgpack.unpackb(data, raw=False, strict_map_key=True)
-    except Exception as e:  # msgpack raises many types (ExtraData, FormatError, ValueError, ...)
+        return msgspec.msgpack.decode(data)
+    except Exception as e:  # DecodeError, RecursionError, ...
         raise MessageError(f"malformed MessagePack: {type(e).__name__}: {e}", "malformed") from None
 
 
 def decode(cls: type[M], payload: bytes | bytearray | memoryview) -> M:
-    """Bytes -> validated message of type ``cls``; raises MessageError on anything wrong."""
-    obj = loads(payload)
+    """Bytes -> validated message of type ``cls``; raises MessageError on anything wrong.
+
+    The fast path decodes straight into ``cls``; a payload it refuses is parsed again into
+    plain objects and converted, which says exactly what is wrong (malformed bytes, a field's
+    type, NaN in JSON) and lets a plain client's null stand for an absent optional field."""
+    data = _checked_size(payload)
+    msgpack_decoder, json_decoder = decoders(cls)
     try:
-        return cls.from_wire(obj)
+        try:
+            msg = (json_decoder if is_json(data) else msgpack_decoder).decode(data)
+        except (msgspec.MsgspecError, RecursionError):
+            return cls.from_wire(loads(data))
+        return validate(msg)
     except MessageError:
         raise
     except Exception as e:  # a validator bug must still surface as the one error type

@@ -82,8 +82,7 @@ class ServiceConfig:
             raise ValueError(f"trace_max_nodes must be an int >= {MIN_TRACE_NODES}, got {self.trace_max_nodes!r}")
 
 
-@dataclass(frozen=True)
-class PlannerReply(PlanReply):
+class PlannerReply(PlanReply, frozen=True):
     """The contract's PlanReply plus fields a client may ignore (the contract allows additions).
 
     ``scores`` are the classifier's scores of the path's edges (each above the threshold);
@@ -97,12 +96,6 @@ class PlannerReply(PlanReply):
     scorer: str = ""
     timed_out: bool = False
     restarts: int = 0
-
-    def _fields_to_wire(self) -> dict:
-        d = super()._fields_to_wire()
-        d.update({"robust_scores": list(self.robust_scores), "scorer": self.scorer, "timed_out": self.timed_out,
-                  "restarts": self.restarts})
-        return d
 
 
 # ------------------------------------------------------------------ pure helpers
