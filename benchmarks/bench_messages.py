@@ -6,7 +6,11 @@ Messages: RollerState (12 joints, with effort), ObjectPose, JointCommand (12 joi
 PlanRequest with a 1024-point cloud. Each time is the median over 5 rounds of the mean time
 per call in a round of about ``--seconds`` seconds. The results of each ``--label`` (``old``:
 the hand-written codecs of commit 41ae619; ``new``: the msgspec Structs) are kept side by side
-in ``benchmarks/results/bench_messages.json`` and printed as a table.
+in ``benchmarks/results/bench_messages.json`` and printed as a table. To measure the old
+implementation again on the same machine, put its library ahead of the installed one:
+
+    git archive 41ae619 shared/src/rg_common | tar -x -C /tmp/old
+    PYTHONPATH=/tmp/old/shared/src uv run python benchmarks/bench_messages.py --label old
 """
 
 from __future__ import annotations

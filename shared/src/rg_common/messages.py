@@ -11,8 +11,10 @@ a map with another version is rejected.
 
 from __future__ import annotations
 
+from itertools import chain
 from typing import Annotated, ClassVar
 
+import msgspec
 import numpy as np
 
 from . import hand
@@ -53,6 +55,10 @@ Count = Annotated[int, Range(0, 2**31)]
 Seed = Annotated[int, Range(0, 2**63 - 1)]
 Timeout = Annotated[float, Range(1e-3, TIMEOUT_MAX_S)]
 ObjectName = Annotated[str, OneOf(OBJECT_NAMES)]
+Cloud = list[tuple[float, float, float]]
+
+
+_LIMITS = {n: (hand.joint(n).lower, hand.joint(n).upper) for n in hand.JOINT_NAMES}
 
 
 def _joint_names(kind: str, names: tuple[str, ...], exact: bool) -> None:
@@ -110,8 +116,9 @@ class JointCommand(Message, frozen=True):
         _joint_names(self.KIND, self.names, exact=False)
         _per_joint(self, "position", "velocity")
         for name, p in zip(self.names, self.position):
-            spec = hand.joint(name)
-            if not spec.contains(p):
+            lo, hi = _LIMITS[name]
+            if not lo <= p <= hi:
+                spec = hand.joint(name)
                 raise MessageError(
                     f"JointCommand.position[{name}]: {p} {spec.unit} outside the joint limits [{spec.lower}, {spec.upper}]",
                     "out_of_range",
@@ -137,8 +144,9 @@ class PlanRequest(Message, frozen=True):
     start: Pose
     goal: Pose
     object: ObjectName | None = None
-    points: np.ndarray | None = None
-    """(n, 3) floats; not compared by ``==``."""
+    points: Cloud | None = None
+    """Decoded as ``[[x, y, z], ...]`` (msgspec checks each row's type and length), then held
+    as an (n, 3) float ndarray; an ndarray is also what callers pass. Not compared by ``==``."""
     seed: Seed = 0
     max_iterations: Annotated[int, Range(1, PLAN_MAX_ITERATIONS_MAX)] = 500
     timeout_s: Timeout = 5.0
@@ -156,7 +164,10 @@ class PlanRequest(Message, frozen=True):
         if (self.object is None) == (self.points is None):
             raise MessageError("PlanRequest: give exactly one of 'object' (a known name) or 'points'", "missing_field")
         if self.points is not None:
-            _check_points(self.points, "PlanRequest.points")
+            rows = self.points
+            arr = np.fromiter(chain.from_iterable(rows), float, 3 * len(rows)).reshape(-1, 3) if isinstance(rows, list) else np.asarray(rows, dtype=float)
+            _check_points(arr, "PlanRequest.points")
+            msgspec.structs.force_setattr(self, "points", arr)  # a freshly decoded message
 
 
 def _check_points(arr: np.ndarray, where: str) -> None:

@@ -184,7 +184,7 @@ def _layout(cls: type[Message]) -> tuple[tuple[str, bool], ...]:
 def _defaulted(cls: type[Message]) -> frozenset[str]:
     """Keys a plain client may send as null to mean "absent" (fields with defaults, schema)."""
     fields = msgspec.structs.fields(cls)
-    return frozenset([SCHEMA_FIELD] + [f.name for f in fields if f.default is not msgspec.NODEFAULT])
+    return frozenset([SCHEMA_FIELD] + [f.name for f in fields if not f.required])
 
 
 def validate(msg: Message) -> Message:
@@ -214,19 +214,13 @@ def _enc_hook(obj: Any) -> Any:
     raise NotImplementedError(f"cannot encode {type(obj).__name__}")
 
 
-def _dec_hook(tp: type, obj: Any) -> Any:
-    if tp is np.ndarray:  # points: checked by the message's _check
-        return np.asarray(obj, dtype=float)
-    raise NotImplementedError(f"cannot decode {tp}")
-
-
 MSGPACK_ENCODER = msgspec.msgpack.Encoder(enc_hook=_enc_hook)
 JSON_ENCODER = msgspec.json.Encoder(enc_hook=_enc_hook)
 
 
 @functools.cache
 def decoders(cls: type[Message]) -> tuple[msgspec.msgpack.Decoder, msgspec.json.Decoder]:
-    return msgspec.msgpack.Decoder(cls, dec_hook=_dec_hook), msgspec.json.Decoder(cls, dec_hook=_dec_hook)
+    return msgspec.msgpack.Decoder(cls), msgspec.json.Decoder(cls)
 
 
 _AT = re.compile(r"^(?P<text>.*?)(?: - at `\$(?P<path>[^`]*)`)?$", re.S)
@@ -259,7 +253,7 @@ def convert(data: Any, cls: type[Message]):
     if isinstance(data, dict) and None in data.values():
         data = {k: v for k, v in data.items() if v is not None or k not in _defaulted(cls)}
     try:
-        msg = msgspec.convert(data, cls, dec_hook=_dec_hook)
+        msg = msgspec.convert(data, cls)
     except msgspec.ValidationError as e:
         raise translate(e, cls.KIND) from None
     return validate(msg)
