@@ -35,7 +35,8 @@ from .wire import (
 )
 
 __all__ = [
-    "DETAIL_VALUE_MAX_CHARS", "POSE_ABS_MAX_M", "SCHEMA_FIELD", "SCHEMA_VERSION", "Message", "pose_from_wire",
+    "DETAIL_VALUE_MAX_CHARS", "POSE_ABS_MAX_M", "SCHEMA_FIELD", "SCHEMA_VERSION", "PLAN_POINTS_MIN", "PLAN_POINTS_MAX",
+    "PLAN_MAX_ITERATIONS_MAX", "TIMEOUT_MAX_S", "POINT_ABS_MAX_M", "Message", "pose_from_wire",
     "RollerState", "JointCommand", "ObjectPose", "PlanRequest", "PlanReply", "ManipulateRequest", "ManipulateReply",
     "ResetRequest", "ResetReply", "ErrorReply", "ProgressEvent", "PlanEvent", "LogEvent", "ALL_MESSAGES",
 ]
@@ -57,7 +58,6 @@ Timeout = Annotated[float, Range(1e-3, TIMEOUT_MAX_S)]
 ObjectName = Annotated[str, OneOf(OBJECT_NAMES)]
 Cloud = list[tuple[float, float, float]]
 
-
 _LIMITS = {n: (hand.joint(n).lower, hand.joint(n).upper) for n in hand.JOINT_NAMES}
 
 
@@ -65,7 +65,7 @@ def _joint_names(kind: str, names: tuple[str, ...], exact: bool) -> None:
     if names == hand.JOINT_NAMES:  # the usual case: all 12, in spec order
         return
     where = f"{kind}.names"
-    if exact and names != hand.JOINT_NAMES:
+    if exact:
         raise MessageError(f"{where}: expected the 12 joint names {list(hand.JOINT_NAMES)}, got {short(list(names))}", "bad_shape")
     unknown = [n for n in names if n not in hand.JOINT_INDEX]
     if unknown:
