@@ -25,6 +25,8 @@ COMMANDS: dict[str, tuple[str, str]] = {
     "timestep-study": ("rg_lab.studies.timestep_study", "how the physics step changes outcomes"),
     "chamfer": ("rg_lab.studies.chamfer", "the model's objects against the authors' point clouds"),
     "linkage": ("rg_lab.studies.linkage_opt", "optimise the palm's Sarrus linkage"),
+    "pick": ("rg_lab.grasp.pick", "pick objects off a table with the hand upside down (paper V-B)"),
+    "grasp-quality": ("rg_lab.grasp.quality", "L1 grasp quality of V3 (four contacts) against V2 (three), paper III-B"),
 }
 
 

@@ -1,4 +1,4 @@
-"""Known objects of the contract, with the facts sheet's sizes. Geometry lives in the sim."""
+"""Known objects of the contract, with the facts sheet's sizes (their shapes: ``rg_common.object_geometry``)."""
 
 from __future__ import annotations
 

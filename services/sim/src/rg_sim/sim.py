@@ -80,7 +80,12 @@ class HandSim:
         """Switch to another object (a new model and data; the hand starts at rest)."""
         if object_name == self.object_name:
             return
-        m = build_model(object_name, self.timestep_s)
+        self.attach(build_model(object_name, self.timestep_s), object_name)
+
+    def attach(self, m: mujoco.MjModel, object_name: str) -> None:
+        """Use a model compiled elsewhere (a study's scene: the same hand, gravity or world geoms
+        changed, another object); it must have the hand's joints and actuators and a body
+        ``object`` with the free joint ``object_free``."""
         self.model = m
         self.data = mujoco.MjData(m)
         self.object_name = object_name
@@ -202,7 +207,7 @@ def _roller_distance(sim: HandSim, finger: int, horizon_m: float) -> float:
     return min(mujoco.mj_geomDistance(m, d, rg, g, horizon_m, None) for g in sim.object_geoms)
 
 
-def _contact_coordinate(sim: HandSim, q: np.ndarray, finger: int, joint: int, free: float, blocked: float,
+def contact_coordinate(sim: HandSim, q: np.ndarray, finger: int, joint: int, free: float, blocked: float,
                         cfg: GraspConfig) -> tuple[float | None, str]:
     """Base coordinate where the roller first touches the object, moving from ``free`` to ``blocked``."""
 
@@ -252,7 +257,7 @@ def grasp(sim: HandSim, pose: Pose, rng: np.random.Generator, cfg: GraspConfig) 
 
     targets = q.copy()
     contact_q = q.copy()
-    x, why = _contact_coordinate(sim, q, palm, PALM_INDEX, lo_h, hi_h, cfg)
+    x, why = contact_coordinate(sim, q, palm, PALM_INDEX, lo_h, hi_h, cfg)
     if x is None:
         reasons.append(why)
     else:
@@ -262,7 +267,7 @@ def grasp(sim: HandSim, pose: Pose, rng: np.random.Generator, cfg: GraspConfig) 
         if f.is_palm:
             continue
         j = hand.JOINT_INDEX[f"{f.name}_base"]
-        x, why = _contact_coordinate(sim, q, k, j, hand.JOINT_UPPER[j], hand.JOINT_LOWER[j], cfg)
+        x, why = contact_coordinate(sim, q, k, j, hand.JOINT_UPPER[j], hand.JOINT_LOWER[j], cfg)
         if x is None:
             reasons.append(why)
             continue
