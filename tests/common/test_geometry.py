@@ -84,3 +84,17 @@ def test_zero_quaternion_refused():
 
 def test_rerun_conversion_is_xyzw():
     np.testing.assert_array_equal(g.wxyz_to_xyzw([1, 2, 3, 4]), [2, 3, 4, 1])
+
+
+def test_hand_time_extrapolates_the_newest_state_stamp_by_its_age():
+    from types import SimpleNamespace
+
+    from rg_common.clock import hand_time
+    from rg_common.latest import Latest
+
+    now = [100.0]
+    latest = Latest(clock=lambda: now[0])
+    assert hand_time(latest, fallback=lambda: 5.0) == 5.0  # no state yet: the fallback (wall) clock
+    latest.put(SimpleNamespace(stamp_s=1_700_000_000.0))  # the hand's clock, far from the monotonic one
+    now[0] += 0.004
+    assert hand_time(latest) == pytest.approx(1_700_000_000.004, abs=1e-6)

@@ -2,9 +2,11 @@
 
 from __future__ import annotations
 
-import pytest
 import subprocess
 import sys
+
+import numpy as np
+import pytest
 
 from rerun.chunk import RrdReader
 
@@ -36,3 +38,19 @@ def test_rg_demo_succeeds_and_writes_a_recording(tmp_path):
     for chunk in reader.stream().to_chunks():
         paths.add(str(chunk.entity_path))
     assert {"/rg/rg3/state/rollers/position", "/rg/rg3/cmd/joints/position"} <= paths, sorted(paths)[:20]
+    # one clock: every command is stamped within 10 ms after the state sample it answers
+    # (the newest state stamped at or before it), and events line up the same way
+    lag = command_lags_ms(rrd)
+    assert len(lag) > 50 and np.median(lag) < 10.0 and np.percentile(lag, 99) < 10.0, (np.median(lag), np.max(lag))
+
+
+def command_lags_ms(rrd) -> np.ndarray:
+    """Per command on the ``stamp`` timeline: its stamp minus the newest state stamp at or before it."""
+    from tests.recorder.rrd import read_rrd
+
+    _, ents = read_rrd(rrd)
+    states = np.unique(np.array(ents["/rg/rg3/state/rollers/position"].stamps_ns, dtype=np.int64))
+    cmds = np.array(ents["/rg/rg3/cmd/joints/position"].stamps_ns, dtype=np.int64)
+    idx = np.searchsorted(states, cmds, side="right") - 1
+    ok = idx >= 0
+    return (cmds[ok] - states[idx[ok]]) / 1e6

@@ -96,6 +96,9 @@ class ServiceNode:
         self._warn = _RateLimitedWarning()
         self.decode_errors = 0
         self._log_pub: TypedPublisher | None = None
+        self.clock: Callable[[], float] = time.time
+        """Stamps of the node's own events (LogEvent): a service that holds the hand's state sets
+        it to the stack's clock (``rg_common.clock.hand_time``)."""
 
     # -------------------------------------------------------------- lifecycle
     def __enter__(self) -> "ServiceNode":
@@ -229,7 +232,7 @@ class ServiceNode:
             return
         if self._log_pub is None:
             self._log_pub = self.publisher(keys.event_log(self.service, self.hand))
-        self._log_pub.put(LogEvent(time.time(), level, text))
+        self._log_pub.put(LogEvent(self.clock(), level, text))
 
     def spawn(self, target: Callable[[], None], name: str) -> threading.Thread:
         """Run ``target`` on a daemon thread joined at close (it should watch ``stopping``)."""

@@ -33,6 +33,7 @@ import numpy as np
 import zenoh
 
 from rg_common import codec, hand, keys
+from rg_common.clock import hand_time
 from rg_common.errors import MessageError
 from rg_common.geometry import Pose, pose_errors
 from rg_common.latest import Latest
@@ -112,6 +113,7 @@ class ControllerApp:
         self.core = replace(core or ControllerConfig(), max_steps=cfg.max_steps_per_waypoint)
         h = node.hand
         self.rollers: Latest[RollerState] = node.subscribe_latest(keys.state_rollers(h), RollerState)
+        node.clock = lambda: hand_time(self.rollers)  # the stack's one clock (rg_common.clock)
         self.pose: Latest[ObjectPose] = node.subscribe_latest(keys.state_object_pose(h), ObjectPose)
         self.last_full_command: Latest[JointCommand] = Latest()
         node.subscribe(keys.cmd_joints(h), JointCommand, self._on_command)
@@ -269,7 +271,7 @@ class ControllerApp:
                     self._progress("waypoint" if end.termination.success else "passed", end.index + 1, n,
                                    waypoints[end.index], pose, run.total_steps, end.termination.value)
             if out.targets is not None and not out.info.hold:
-                self.cmd_pub.put(JointCommand.full(time.time(), out.targets))
+                self.cmd_pub.put(JointCommand.full(hand_time(self.rollers), out.targets))
                 self.commands_sent += 1
         last = run.outcomes[-1]
         # the last episode's event: the goal reached ("reached"), or why the motion ended there
@@ -291,4 +293,4 @@ class ControllerApp:
 
     def _progress(self, phase: str, index: int, count: int, goal: Pose, pose: Pose | None, steps: int, detail: str = "") -> None:
         e_p, e_q = pose_errors(goal, pose) if pose is not None else (0.0, 0.0)
-        self.progress_pub.put(ProgressEvent(time.time(), phase, index, count, e_p, e_q, steps, detail))
+        self.progress_pub.put(ProgressEvent(hand_time(self.rollers), phase, index, count, e_p, e_q, steps, detail))

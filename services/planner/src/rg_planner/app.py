@@ -36,7 +36,9 @@ from typing import ClassVar
 import numpy as np
 from rg_common import hand, keys
 from rg_common.errors import MessageError
-from rg_common.messages import TIMEOUT_MAX_S, PlanEvent, PlanReply, PlanRequest
+from rg_common.clock import hand_time
+from rg_common.latest import Latest
+from rg_common.messages import TIMEOUT_MAX_S, PlanEvent, PlanReply, PlanRequest, RollerState
 from rg_common.runtime import ServiceNode
 
 from rg_planner.core import PlannerConfig, PlanResult, TreeTrace, plan
@@ -162,6 +164,10 @@ class PlannerApp:
         self.answered = 0
         self.found = 0
         self.event_pub = node.publisher(keys.event_plan(node.hand)) if self.config.publish_events else None
+        # the hand's clock, for the events' stamps (rg_common.clock): one cheap subscriber
+        self.hand_state: Latest[RollerState] = (node.subscribe_latest(keys.state_rollers(node.hand), RollerState)
+                                                if self.config.publish_events else Latest())
+        node.clock = lambda: hand_time(self.hand_state)
         node.serve(keys.srv_plan(node.hand), PlanRequest, self.handle, workers=self.config.workers)
         if provider.source == SOURCE_SYNTHETIC:
             node.log_event("warning", "planner uses the SYNTHETIC threshold scorer, not the learned classifier: "
@@ -198,7 +204,7 @@ class PlannerApp:
         if self.event_pub is None:
             return
         try:
-            self.event_pub.put(plan_event(result, time.time(), self.config.trace_max_nodes))
+            self.event_pub.put(plan_event(result, hand_time(self.hand_state), self.config.trace_max_nodes))
         except Exception:  # telemetry must never cost the reply
             log.exception("could not publish the plan event")
 

@@ -6,8 +6,8 @@ ResetReply); publishes ``state/rollers`` (RollerState), the true object pose on
 
 Time: one sim thread steps physics in chunks of ``1 / state_rate_hz`` simulated seconds and
 publishes after each chunk; it paces itself so that simulated time runs ``rate_factor`` times
-as fast as the wall clock (``rate_factor = 0``: as fast as possible). ``stamp_s`` is the wall
-clock's epoch at start plus the service clock, which advances with every physics chunk and,
+as fast as the wall clock (``rate_factor = 0``: as fast as possible). ``stamp_s`` (the stack's one
+clock, ``rg_common.clock``) is the wall clock's epoch at start plus the service clock, which advances with every physics chunk and,
 during a reset (which places the object and settles it faster than real time), by the wall
 time the reset took (times ``rate_factor``), so stamps track the wall clock in real-time mode.
 """
@@ -140,6 +140,7 @@ def res_duration(cfg: GraspConfig) -> float:
 def run(node: ServiceNode, cfg: SimServiceConfig) -> None:
     """Declare everything on ``node`` and run the sim loop until the node stops."""
     svc = SimService(cfg)
+    node.clock = lambda: svc.epoch_s + svc.clock_s  # the sim's clock is the stack's (rg_common.clock)
     hand_id = node.hand
     pub_state = node.publisher(keys.state_rollers(hand_id), express=True)
     pub_truth = node.publisher(keys.state_object_pose_truth(hand_id))
