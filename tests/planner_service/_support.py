@@ -136,3 +136,10 @@ class StubNode:
 
     def log_event(self, level: str, text: str) -> None:
         self.logged.append((level, text))
+
+    def subscribe_latest(self, key: str, cls):
+        """A holder nothing is ever put into (no hand state: events fall back to wall time)."""
+        from rg_common.latest import Latest
+
+        self.subscribed = getattr(self, "subscribed", []) + [(key, cls)]
+        return Latest()

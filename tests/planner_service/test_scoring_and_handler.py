@@ -13,7 +13,7 @@ import numpy as np
 import pytest
 from rg_common import codec, keys
 from rg_common.errors import MessageError
-from rg_common.messages import PlanRequest
+from rg_common.messages import RollerState, PlanRequest
 from rg_common.objects import OBJECT_NAMES, OBJECTS
 from rg_planner.app import (
     PlannerApp,
@@ -264,6 +264,7 @@ def test_app_declares_its_keys_and_warns_about_synthetic():
     _, node = make_app(workers=3)
     assert node.served[keys.srv_plan(HAND)][0] is PlanRequest and node.served[keys.srv_plan(HAND)][2] == 3
     assert keys.event_plan(HAND) in node.publishers
+    assert node.subscribed == [(keys.state_rollers(HAND), RollerState)]  # the hand's clock for the events' stamps
     assert any(level == "warning" and "SYNTHETIC" in text for level, text in node.logged)
 
 

@@ -14,7 +14,6 @@ from rg_common.geometry import Pose
 from rg_common.hand import JOINT_NAMES
 from rg_common.objects import OBJECTS
 from rg_recorder.core import (
-    DEFAULT_BOX_SIZE_M,
     LogOp,
     Mapper,
     Status,
@@ -87,7 +86,13 @@ def test_joint_command_subset():
     assert sum(math.isnan(v) for v in vals) == 10  # joints not commanded are gaps
 
 
-def test_object_pose_transform_quaternion_is_xyzw_and_box():
+def mesh_extent(op) -> np.ndarray:
+    mesh = archetype(op, rr.Mesh3D)
+    v = np.array(mesh.vertex_positions.as_arrow_array().to_pylist())
+    return v.max(axis=0) - v.min(axis=0)
+
+
+def test_object_pose_transform_quaternion_is_xyzw_and_shape():
     key = keys.state_object_pose(HAND)
     ops = message_ops(key, m.ObjectPose(T0, POSE, "tracker"))
     lg = logs(ops)
@@ -96,15 +101,15 @@ def test_object_pose_transform_quaternion_is_xyzw_and_box():
     assert q == pytest.approx([0.0, 0.0, H, H])  # wxyz (H, 0, 0, H) -> xyzw (0, 0, H, H)
     t = tf.translation.as_arrow_array().to_pylist()[0]
     assert t == pytest.approx(POSE.pos_m)
-    box = archetype(lg[f"/{key}/box"], rr.Boxes3D)
-    assert box.half_sizes.as_arrow_array().to_pylist()[0] == pytest.approx([s / 2 for s in DEFAULT_BOX_SIZE_M])
+    # the object's own shape in its frame: the cube's mesh spans the facts sheet's size
+    assert mesh_extent(lg[f"/{key}/shape"]) == pytest.approx(OBJECTS["cube"].size_m, abs=2e-3)
     s = scalars(ops)
     assert s[f"/{key}/pos_m"] == pytest.approx(POSE.pos_m)
     assert series_names(ops)[f"/{key}/pos_m"] == ["x", "y", "z"]
-    assert f"/{key}/box" not in logs(message_ops(key, m.ObjectPose(T0, POSE), box_size_m=None))
+    assert f"/{key}/shape" not in logs(message_ops(key, m.ObjectPose(T0, POSE), shape=None))
 
 
-def test_mapper_box_size_from_object_and_only_on_change():
+def test_mapper_draws_the_named_object_and_only_on_change():
     key = keys.state_object_pose(HAND)
     mp = Mapper(HAND)
     wire = m.ObjectPose(T0, POSE, "sim").to_wire()
@@ -112,19 +117,61 @@ def test_mapper_box_size_from_object_and_only_on_change():
     lg = logs(first.ops)
     statics = {(o.path, type(o.archetypes[0]).__name__) for o in first.ops if o.static}
     assert statics == {(f"/{key}", "TransformAxes3D"), (f"/{key}/pos_m", "SeriesLines")}
-    assert f"/{key}/box" in lg
+    assert f"/{key}/shape" in lg
     again = mp.map_sample(key, codec.encode(m.ObjectPose(T0 + 0.1, POSE, "sim")), T0 + 1)
-    assert f"/{key}/box" not in logs(again.ops) and not any(o.static for o in again.ops)  # statics once
-    # an extra "object" field (allowed by the contract) names the object: the box changes
-    mug = msgpack.packb({**wire, "object": "mug"})
-    changed = logs(mp.map_sample(key, mug, T0 + 2).ops)
-    half = archetype(changed[f"/{key}/box"], rr.Boxes3D).half_sizes.as_arrow_array().to_pylist()[0]
-    assert half == pytest.approx([s / 2 for s in OBJECTS["mug"].size_m])
-    assert Mapper(HAND, default_object="rectangular")._box_sizes == {}
+    assert f"/{key}/shape" not in logs(again.ops) and not any(o.static for o in again.ops)  # statics once
+    # the pose's object field names the object: after a reset to the mug, the mug is drawn
+    changed = logs(mp.map_sample(key, codec.encode(m.ObjectPose(T0 + 2, POSE, "sim", "mug")), T0 + 2).ops)
+    assert mesh_extent(changed[f"/{key}/shape"]) == pytest.approx(OBJECTS["mug"].size_m, abs=2e-3)
+    # ... and an extra "object" field of a plain client's map too
+    rect = msgpack.packb({**wire, "object": "rectangular"})
+    r = logs(mp.map_sample(key, rect, T0 + 3).ops)
+    assert mesh_extent(r[f"/{key}/shape"]) == pytest.approx(OBJECTS["rectangular"].size_m, abs=2e-3)
     mp2 = Mapper(HAND, default_object="rectangular")
     r = logs(mp2.map_sample(key, codec.encode(m.ObjectPose(T0, POSE, "tracker")), T0).ops)
-    half = archetype(r[f"/{key}/box"], rr.Boxes3D).half_sizes.as_arrow_array().to_pylist()[0]
-    assert half == pytest.approx([s / 2 for s in OBJECTS["rectangular"].size_m])
+    assert mesh_extent(r[f"/{key}/shape"]) == pytest.approx(OBJECTS["rectangular"].size_m, abs=2e-3)
+
+
+def test_the_hand_is_posed_by_forward_kinematics_at_most_every_hand_period():
+    from rg_common import hand
+    from rg_recorder import scene
+
+    key = keys.state_rollers(HAND)
+    mp = Mapper(HAND)
+    q = np.zeros(hand.N_JOINTS)
+
+    def state(t, q):
+        return codec.encode(m.RollerState(stamp_s=t, position=tuple(q), velocity=(0.0,) * hand.N_JOINTS))
+
+    lg = logs(mp.map_sample(key, state(T0, q), T0).ops)
+    rollers = archetype(lg["/scene/hand/rollers"], rr.Ellipsoids3D)
+    centres = np.array(rollers.centers.as_arrow_array().to_pylist())
+    for k, f in enumerate(hand.FINGERS):  # the hand specification's roller centres
+        np.testing.assert_allclose(centres[k], hand.finger_frames(f, 0.0)[0], atol=1e-6)
+    assert "/scene/hand/rollers" not in logs(mp.map_sample(key, state(T0 + 0.005, q), T0).ops)
+    # a quarter turn of roller A moves its marker by r * sqrt(2) along the roller's surface
+    q2 = q.copy()
+    q2[hand.JOINT_INDEX["A_roller"]] = math.pi / 2
+    g0, g1 = scene.hand_geometry(q), scene.hand_geometry(q2)
+    assert np.linalg.norm(g1["marker"][0] - g0["marker"][0]) == pytest.approx(hand.ROLLER_RADIUS_M * math.sqrt(2))
+    np.testing.assert_allclose(np.linalg.norm(g1["marker"] - g1["centre"], axis=1), hand.ROLLER_RADIUS_M)
+    lg2 = logs(mp.map_sample(key, state(T0 + 0.03, q2), T0).ops)
+    markers = np.array(archetype(lg2["/scene/hand/roller_markers"], rr.Points3D).positions.as_arrow_array().to_pylist())
+    np.testing.assert_allclose(markers, g1["marker"], atol=1e-6)
+
+
+def test_plan_waypoints_and_the_goal_are_oriented_ghosts_of_the_object():
+    from rg_common.geometry import quat_from_axis_angle
+
+    turn = Pose.of([0, 0, 0], quat_from_axis_angle([0, 0, 1], math.pi / 2))
+    ev = m.PlanEvent(T0, True, (Pose.identity(), turn), ((0.0, 0.0, 0.0), (0.0, 0.0, 0.0)), (-1, 0))
+    lg = logs(message_ops(keys.event_plan(HAND), ev, shape="mug"))
+    base = f"/{keys.event_plan(HAND)}/ghosts"
+    q = archetype(lg[f"{base}/1"], rr.Transform3D).quaternion.as_arrow_array().to_pylist()[0]
+    assert q == pytest.approx([0.0, 0.0, H, H])  # the 90-degree turn is drawn turned, not as a point
+    assert mesh_extent(lg[f"{base}/1/shape"]) == pytest.approx(OBJECTS["mug"].size_m, abs=2e-3)
+    prog = m.ProgressEvent(T0, "start", 0, 1, 0.01, 0.1, 0, "", turn)
+    assert f"/{keys.event_manipulate(HAND)}/goal/0" in logs(message_ops(keys.event_manipulate(HAND), prog))
 
 
 def test_stamp_and_arrival():

@@ -105,7 +105,7 @@ def test_recording_of_real_zenoh_traffic(tmp_path):
     assert tf.static_rows == 1  # the axes, once
     assert close_to(tf.stamps_ns, [pose(i).stamp_s for i in range(M_POSES)])
     assert ents[f"{pbase}/pos_m"].rows == M_POSES
-    assert ents[f"{pbase}/box"].rows == 1
+    assert ents[f"{pbase}/shape"].rows == 1
 
     # garbage: logged as text on the key's own entity, one row each, never dropped
     bad = ents[base]

@@ -45,7 +45,7 @@ def test_all_types_round_trip(tmp_path):
     assert cmd.stamps_ns == [int((T0 + 1) * NS_PER_S), int((T0 + 2) * NS_PER_S)]
     assert ents[f"/{keys.cmd_joints(HAND)}/velocity"].rows == 1
     truth = f"/{keys.state_object_pose_truth(HAND)}"
-    assert ents[truth].rows == 1 and ents[f"{truth}/box"].rows == 1
+    assert ents[truth].rows == 1 and ents[f"{truth}/shape"].rows == 1
     prog = f"/{keys.event_manipulate(HAND)}"
     assert "done" in ents[prog].texts[0] and ents[f"{prog}/pos_error_m"].scalars == [0.001]
     plan = f"/{keys.event_plan(HAND)}"

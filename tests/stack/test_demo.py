@@ -42,6 +42,14 @@ def test_rg_demo_succeeds_and_writes_a_recording(tmp_path):
     # (the newest state stamped at or before it), and events line up the same way
     lag = command_lags_ms(rrd)
     assert len(lag) > 50 and np.median(lag) < 10.0 and np.percentile(lag, 99) < 10.0, (np.median(lag), np.max(lag))
+    # a person sees the hand, the object's shape and the plan as ghosts, laid out by a blueprint
+    assert reader.blueprints(), "no blueprint in the recording"
+    from tests.recorder.rrd import read_rrd
+
+    _, ents = read_rrd(rrd, content="/**")
+    assert ents["/scene/hand/rollers"].rows > 50 and ents["/scene/hand/roller_markers"].rows > 50
+    assert "Mesh3D:vertex_positions" in ents["/rg/rg3/state/sim/object_pose_truth/shape"].components
+    assert "Mesh3D:vertex_positions" in ents["/rg/rg3/event/planner/plan/ghosts/1/shape"].components
 
 
 def command_lags_ms(rrd) -> np.ndarray:

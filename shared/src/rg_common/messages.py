@@ -134,6 +134,8 @@ class ObjectPose(Message, frozen=True):
     stamp_s: Stamp
     pose: Pose
     source: str = "unknown"
+    object: str | None = None
+    """Optional: the name of the posed object (drawn by its shape in recordings)."""
 
 
 class PlanRequest(Message, frozen=True):
@@ -256,6 +258,8 @@ class ProgressEvent(Message, frozen=True):
     orientation_error: NonNegative
     steps: Count
     detail: str = ""
+    goal: Pose | None = None
+    """Optional: the waypoint (or goal) this event's episode drives to."""
 
 
 class PlanEvent(Message, frozen=True):

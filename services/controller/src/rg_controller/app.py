@@ -293,4 +293,4 @@ class ControllerApp:
 
     def _progress(self, phase: str, index: int, count: int, goal: Pose, pose: Pose | None, steps: int, detail: str = "") -> None:
         e_p, e_q = pose_errors(goal, pose) if pose is not None else (0.0, 0.0)
-        self.progress_pub.put(ProgressEvent(hand_time(self.rollers), phase, index, count, e_p, e_q, steps, detail))
+        self.progress_pub.put(ProgressEvent(hand_time(self.rollers), phase, index, count, e_p, e_q, steps, detail, goal))

@@ -12,6 +12,7 @@ from rg_common.runtime import ServiceNode, run_service, service_arg_parser
 
 from .app import STOP_DRAIN_S, Recorder
 from .core import Mapper
+from .scene import blueprint
 from .writer import DEFAULT_APPLICATION_ID, DEFAULT_GRPC_PORT, DEFAULT_WEB_PORT, RerunWriter, SinkOptions, open_recording
 
 SERVICE = "recorder"
@@ -48,7 +49,7 @@ def sink_options(args: argparse.Namespace) -> SinkOptions:
 def run(node: ServiceNode, args: argparse.Namespace) -> None:
     """Body of the service: record until the node is asked to stop, then close the .rrd."""
     assert node.session is not None
-    rec = open_recording(args.application_id, args.recording_id, sink_options(args))
+    rec = open_recording(args.application_id, args.recording_id, sink_options(args), blueprint(node.hand))
     writer = RerunWriter(rec)
     recorder = Recorder(node.session, node.hand, writer, Mapper(node.hand, args.object))
     try:

@@ -11,15 +11,20 @@ Mapping (entity path = ``"/" + key``, each key chunk escaped for Rerun):
   12x fewer log calls, ~15x faster and ~11x smaller files; see the README.)
 * ``JointCommand`` -> ``/<key>/position`` (and ``velocity``): 12 values in spec order, NaN
   for the joints a command does not name.
+* ``RollerState`` on ``state/rollers`` also poses the hand in 3-D (``/scene/hand``, see
+  :mod:`rg_recorder.scene`), at most every ``scene.HAND_PERIOD_S`` of stamp time.
 * ``ObjectPose``   -> ``Transform3D`` at ``/<key>`` (quaternion converted to Rerun's xyzw by
   :func:`rg_common.geometry.wxyz_to_xyzw`) with static axes, series ``/<key>/pos_m`` (x, y,
-  z), and a ``Boxes3D`` of the object's size at ``/<key>/box`` (logged when the size changes).
+  z), and the object's shape as a ``Mesh3D`` at ``/<key>/shape`` (logged when the object
+  changes; tracked and true poses in different colours).
 * ``ProgressEvent`` -> ``TextLog`` at ``/<key>`` plus scalars ``pos_error_m``,
-  ``orientation_error``, ``waypoint_index`` below it.
+  ``orientation_error``, ``waypoint_index`` below it, and a ghost of the object at the goal
+  being driven to (``/<key>/goal``) when the event carries it.
 * ``LogEvent``     -> ``TextLog`` with the event's level at ``/<key>``.
 * ``PlanEvent``    -> ``Points3D`` of the tree nodes (``/<key>/tree/nodes``), ``LineStrips3D``
   of the tree edges (``/<key>/tree/edges``) and of the path (``/<key>/path``), the waypoints
-  as points (``/<key>/waypoints``) and a ``TextLog`` summary at ``/<key>``.
+  as points (``/<key>/waypoints``) and as oriented ghosts of the object
+  (``/<key>/ghosts/<i>``), and a ``TextLog`` summary at ``/<key>``.
 * unknown keys, undecodable payloads, deletes, liveliness -> ``TextLog`` at ``/<key>``,
   counted by :class:`Mapper`. Nothing is dropped silently.
 
@@ -50,14 +55,15 @@ from rg_common.messages import (
     ProgressEvent,
     RollerState,
 )
-from rg_common.objects import OBJECTS
+
+from . import scene
+from .ops import LogOp
 
 STAMP_TIMELINE = "stamp"
 ARRIVAL_TIMELINE = "arrival"
 
 DEFAULT_OBJECT = "cube"
-DEFAULT_BOX_SIZE_M: tuple[float, float, float] = OBJECTS[DEFAULT_OBJECT].size_m
-"""Box drawn for a pose whose object is not known (the cube's 68 mm)."""
+"""Shape drawn for a pose whose object is not known."""
 POSE_AXIS_LENGTH_M = 0.03
 """Length of the axes drawn at every object pose."""
 TREE_NODE_RADIUS_M = 0.0004
@@ -74,7 +80,7 @@ LEVEL_INFO, LEVEL_WARN, LEVEL_ERROR = "INFO", "WARN", "ERROR"
 POSITION, VELOCITY, EFFORT = "position", "velocity", "effort"
 POS_M = "pos_m"
 AXES = ("x", "y", "z")
-BOX = "box"
+SHAPE = "shape"
 
 
 class Status(str, Enum):
@@ -84,15 +90,6 @@ class Status(str, Enum):
     DELETE = "delete"
     LIVELINESS = "liveliness"
     NOTE = "note"
-
-
-@dataclass(frozen=True)
-class LogOp:
-    """One ``rec.log(path, *archetypes, static=static)``."""
-
-    path: str
-    archetypes: tuple[Any, ...]
-    static: bool = False
 
 
 Op = LogOp
@@ -154,20 +151,16 @@ def preview(payload: bytes) -> str:
     return f"{len(payload)} bytes: {text}"
 
 
-def object_size_m(raw: Any, msg: ObjectPose, default_object: str | None = None) -> tuple[float, float, float]:
-    """Size of the posed object: a known name in the map's ``object`` field or in ``source``,
-    else ``default_object``, else the cube."""
-    candidates = []
-    if isinstance(raw, dict) and isinstance(raw.get("object"), str):
-        candidates.append(raw["object"])
+def object_name(raw: Any, msg: ObjectPose, fallback: str | None = None) -> str:
+    """The posed object: the pose's ``object`` field, a known name in ``source``, else
+    ``fallback`` (the last object seen, or the recorder's default), else the cube."""
+    candidates = [getattr(msg, "object", None)]
+    if isinstance(raw, dict):
+        candidates.append(raw.get("object"))
     candidates.append(msg.source)
     candidates.extend(msg.source.replace(":", "/").split("/"))
-    if default_object:
-        candidates.append(default_object)
-    for name in candidates:
-        if name in OBJECTS:
-            return OBJECTS[name].size_m
-    return DEFAULT_BOX_SIZE_M
+    candidates.append(fallback)
+    return scene.known_object(*candidates) or DEFAULT_OBJECT
 
 
 # ------------------------------------------------------------------ per message type
@@ -186,7 +179,7 @@ def _joint_command(key: str, msg: JointCommand) -> list[Op]:
     return ops
 
 
-def _object_pose(key: str, msg: ObjectPose, box_size_m: tuple[float, float, float] | None) -> list[Op]:
+def _object_pose(key: str, msg: ObjectPose, shape: str | None, color=scene.COLORS["tracked"]) -> list[Op]:
     path = entity_path(key)
     q_xyzw = wxyz_to_xyzw(msg.pose.quat_wxyz)
     ops: list[Op] = [
@@ -194,13 +187,12 @@ def _object_pose(key: str, msg: ObjectPose, box_size_m: tuple[float, float, floa
     ]
     ops.append(LogOp(path, (rr.TransformAxes3D(POSE_AXIS_LENGTH_M),), static=True))
     ops += _series(key, POS_M, AXES, msg.pose.pos_m)
-    if box_size_m is not None:
-        half = [0.5 * s for s in box_size_m]
-        ops.append(LogOp(entity_path(key, BOX), (rr.Boxes3D(half_sizes=[half], centers=[[0.0, 0.0, 0.0]]),)))
+    if shape is not None:
+        ops.append(scene.shape_op(entity_path(key, SHAPE), shape, color))
     return ops
 
 
-def _progress(key: str, msg: ProgressEvent) -> list[Op]:
+def _progress(key: str, msg: ProgressEvent, shape: str = DEFAULT_OBJECT) -> list[Op]:
     path = entity_path(key)
     text = (f"{msg.phase}: waypoint {msg.waypoint_index}/{msg.waypoint_count}, pos_error {msg.pos_error_m:.4g} m, "
             f"orientation_error {msg.orientation_error:.4g}, steps {msg.steps}")
@@ -211,14 +203,14 @@ def _progress(key: str, msg: ProgressEvent) -> list[Op]:
         _scalar(key, "pos_error_m", msg.pos_error_m),
         _scalar(key, "orientation_error", msg.orientation_error),
         _scalar(key, "waypoint_index", msg.waypoint_index),
-    ]
+    ] + (scene.ghost_ops(entity_path(key, "goal"), [msg.goal], shape, scene.COLORS["goal"]) if msg.goal is not None else [])
 
 
 def _log_event(key: str, msg: LogEvent) -> list[Op]:
     return [_text(entity_path(key), msg.text, LEVELS.get(msg.level, LEVEL_INFO))]
 
 
-def _plan_event(key: str, msg: PlanEvent) -> list[Op]:
+def _plan_event(key: str, msg: PlanEvent, shape: str = DEFAULT_OBJECT) -> list[Op]:
     nodes = np.asarray(msg.tree_pos_m, dtype=float).reshape(-1, 3)
     n = len(nodes)
     edges = [[nodes[p], nodes[i]] for i, p in enumerate(msg.tree_parent) if 0 <= p < n and p != i]
@@ -231,26 +223,28 @@ def _plan_event(key: str, msg: PlanEvent) -> list[Op]:
         LogOp(entity_path(key, "waypoints"), (rr.Points3D(path_pts, radii=WAYPOINT_RADIUS_M),)),
         LogOp(entity_path(key, "path"), (rr.LineStrips3D([path_pts] if len(path_pts) >= 2 else []),)),
     ]
+    ops += scene.ghost_ops(entity_path(key, "ghosts"), msg.waypoints, shape, scene.COLORS["ghost"])
     return ops
 
 
-def message_ops(key: str, msg: Message, box_size_m: tuple[float, float, float] | None = DEFAULT_BOX_SIZE_M) -> list[Op]:
+def message_ops(key: str, msg: Message, shape: str | None = DEFAULT_OBJECT, color=scene.COLORS["tracked"]) -> list[Op]:
     """The Rerun operations for one decoded message on ``key`` (stateless).
 
-    ``box_size_m`` applies to :class:`ObjectPose` only: the box to draw, or None for none.
+    ``shape``: the object drawn with an :class:`ObjectPose` (None: none), at the ghosts of a
+    :class:`PlanEvent` and at a :class:`ProgressEvent`'s goal.
     """
     if isinstance(msg, RollerState):
         return _roller_state(key, msg)
     if isinstance(msg, JointCommand):
         return _joint_command(key, msg)
     if isinstance(msg, ObjectPose):
-        return _object_pose(key, msg, box_size_m)
+        return _object_pose(key, msg, shape, color)
     if isinstance(msg, ProgressEvent):
-        return _progress(key, msg)
+        return _progress(key, msg, shape or DEFAULT_OBJECT)
     if isinstance(msg, LogEvent):
         return _log_event(key, msg)
     if isinstance(msg, PlanEvent):
-        return _plan_event(key, msg)
+        return _plan_event(key, msg, shape or DEFAULT_OBJECT)
     return [_text(entity_path(key), f"{type(msg).__name__}: {msg!r}"[:PREVIEW_CHARS], LEVEL_INFO)]
 
 
@@ -264,15 +258,18 @@ def _stamp(msg: Message, arrival_s: float) -> float:
 class Mapper:
     """Decodes samples of one hand and maps them to :class:`Mapped` records.
 
-    Its only state: the box size last drawn per pose key (a box is logged when it changes),
-    the static parts already logged (series names, axes: once per entity), and counters per
+    Its only state: the object last drawn per pose key (a shape is logged when it changes),
+    the last object seen on any stream (for ghosts), the stamp of the last hand drawing, the
+    static parts already logged (series names, axes: once per entity), and counters per
     :class:`Status`.
     """
 
     hand: str = keys.DEFAULT_HAND
     default_object: str | None = None
     counts: Counter = field(default_factory=Counter)
-    _box_sizes: dict[str, tuple[float, float, float]] = field(default_factory=dict)
+    _shapes: dict[str, str] = field(default_factory=dict)
+    _object: str | None = None
+    _hand_stamp_s: float = -math.inf
     _statics: set[tuple[str, str]] = field(default_factory=set)
 
     def _done(self, m: Mapped) -> Mapped:
@@ -301,14 +298,22 @@ class Mapper:
         return self._done(Mapped(key, _stamp(msg, arrival_s), arrival_s, tuple(self.message_ops(key, msg, raw))))
 
     def message_ops(self, key: str, msg: Message, raw: Any = None) -> list[Op]:
-        """:func:`message_ops` with static parts only the first time and boxes on change."""
+        """:func:`message_ops` with static parts only the first time, shapes on change, the hand
+        at most every ``scene.HAND_PERIOD_S``."""
+        current = self._object or self.default_object or DEFAULT_OBJECT
         if isinstance(msg, ObjectPose):
-            size = object_size_m(raw, msg, self.default_object)
-            changed = self._box_sizes.get(key) != size
-            self._box_sizes[key] = size
-            ops = message_ops(key, msg, size if changed else None)
+            name = object_name(raw, msg, self._object or self.default_object)
+            changed = self._shapes.get(key) != name
+            self._shapes[key] = name
+            if getattr(msg, "object", None) or (isinstance(raw, dict) and raw.get("object")):
+                self._object = name
+            ops = message_ops(key, msg, name if changed else None, scene.pose_color(self.hand, key))
         else:
-            ops = message_ops(key, msg)
+            ops = message_ops(key, msg, current)
+        if isinstance(msg, RollerState) and key == keys.state_rollers(self.hand):
+            if msg.stamp_s - self._hand_stamp_s >= scene.HAND_PERIOD_S or msg.stamp_s < self._hand_stamp_s:
+                self._hand_stamp_s = msg.stamp_s
+                ops += scene.hand_ops(self.hand, msg.position)
         out = []
         for op in ops:
             if op.static:

@@ -14,6 +14,8 @@ from dataclasses import dataclass
 
 import rerun as rr
 
+from . import scene
+
 from .core import ARRIVAL_TIMELINE, STAMP_TIMELINE, Mapped
 
 log = logging.getLogger("rg.recorder")
@@ -41,8 +43,11 @@ def proxy_url(port: int, host: str = "127.0.0.1") -> str:
     return f"rerun+http://{host}:{port}/proxy"
 
 
-def open_recording(application_id: str, recording_id: str | None, sinks: SinkOptions) -> rr.RecordingStream:
-    """A recording stream with the requested sinks (file, spawned/remote viewer, web)."""
+def open_recording(application_id: str, recording_id: str | None, sinks: SinkOptions,
+                   blueprint=None) -> rr.RecordingStream:
+    """A recording stream with the requested sinks (file, spawned/remote viewer, web), with
+    ``blueprint`` (default: :func:`rg_recorder.scene.blueprint`) sent first, so a recording
+    opens laid out."""
     rec = rr.RecordingStream(application_id, recording_id=recording_id)
     targets: list = []
     if sinks.out:
@@ -59,6 +64,7 @@ def open_recording(application_id: str, recording_id: str | None, sinks: SinkOpt
     if not targets:
         raise ValueError("no Rerun sink: give --out, --spawn, --connect-viewer or --serve-web")
     rec.set_sinks(*targets)
+    rec.send_blueprint(blueprint if blueprint is not None else scene.blueprint(), make_active=True, make_default=True)
     if sinks.serve_web:
         rr.serve_web_viewer(web_port=sinks.web_port, open_browser=sinks.open_browser, connect_to=proxy_url(sinks.grpc_port))
         log.info("web viewer on http://127.0.0.1:%d (data at %s)", sinks.web_port, proxy_url(sinks.grpc_port))

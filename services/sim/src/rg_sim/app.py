@@ -121,7 +121,7 @@ class SimService:
         state = RollerState(stamp_s=stamp, position=tuple(s.joint_positions().tolist()),
                             velocity=tuple(s.joint_velocities().tolist()), effort=tuple(s.joint_efforts().tolist()),
                             target=tuple(s.targets().tolist()))
-        pose = ObjectPose(stamp_s=stamp, pose=s.object_pose(), source=TRUTH_SOURCE)
+        pose = ObjectPose(stamp_s=stamp, pose=s.object_pose(), source=TRUTH_SOURCE, object=s.object_name)
         return state, pose
 
     def advance(self) -> tuple[RollerState, ObjectPose]:
@@ -157,7 +157,7 @@ def run(node: ServiceNode, cfg: SimServiceConfig) -> None:
         pub_state.put(state)
         pub_truth.put(truth)
         if pub_pose is not None:
-            pub_pose.put(ObjectPose(truth.stamp_s, truth.pose, POSE_SOURCE))
+            pub_pose.put(ObjectPose(truth.stamp_s, truth.pose, POSE_SOURCE, truth.object))
         if cfg.rate_factor > 0:
             due = anchor_mono + (svc.clock_s - anchor_clock) / cfg.rate_factor
             wait = due - time.monotonic()

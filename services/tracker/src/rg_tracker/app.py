@@ -38,7 +38,7 @@ class TruthRelay:
 
     def on_truth(self, msg: ObjectPose, _key: str) -> None:
         pose = perturb(msg.pose, self.noise, self.rng)
-        self.pub.put(ObjectPose(msg.stamp_s, pose, "tracker/sim-truth"))
+        self.pub.put(ObjectPose(msg.stamp_s, pose, "tracker/sim-truth", msg.object))
         self.relayed += 1
 
 
