@@ -21,6 +21,7 @@ COMMANDS: dict[str, tuple[str, str]] = {
     "revalidate": ("rg_lab.train.revalidate", "recompute a model's sidecar metrics from its weights"),
     "hold": ("rg_lab.train.hold", "train the hold model P(grasp holds | pose) (a study: no gain as a feature)"),
     "eval": ("rg_lab.eval.evaluate", "the paper's ablation in simulation (same as `rg eval`)"),
+    "fig7": ("rg_lab.eval.fig7", "Fig. 7-style figure: trajectories as object ghosts along the path"),
     "baseline": ("rg_lab.eval.baseline", "the controller alone on random start/goal pairs"),
     "timestep-study": ("rg_lab.studies.timestep_study", "how the physics step changes outcomes"),
     "chamfer": ("rg_lab.studies.chamfer", "the model's objects against the authors' point clouds"),

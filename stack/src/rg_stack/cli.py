@@ -6,12 +6,14 @@ Subcommands:
   lab     the offline work: datagen, train, card, fresh, baseline, studies (rg lab --help)
   up      start the local stack (router, recorder, services) until Ctrl-C / SIGTERM
   keys    print the key-expressions of a hand
+  view    open a recording in the Rerun viewer (native, web, or a headless screenshot)
   manipulate / plan / reset   clients of srv/manipulate, srv/plan, srv/sim/reset
 """
 
 from __future__ import annotations
 
 import argparse
+import os
 import logging
 import sys
 import threading
@@ -23,7 +25,7 @@ from rg_common.zconfig import DEFAULT_ROUTER_ENDPOINT
 from rg_lab import cli as lab_cli
 from rg_lab.eval import evaluate
 
-from . import clients, demo
+from . import clients, demo, view
 from .launcher import BACKEND_SERVICES, SERVICE_MODULES, Stack, plan_stack
 
 log = logging.getLogger("rg")
@@ -36,7 +38,9 @@ def _csv(value: str) -> list[str]:
 def cmd_up(args: argparse.Namespace) -> int:
     configure_logging("rg-up", args.log_level)
     try:
-        plan = plan_stack(hand=args.hand, backend=args.backend, only=args.only, record=args.record, endpoint=args.listen)
+        watch = None if not args.view else ("native" if os.environ.get("DISPLAY") else "web")
+        plan = plan_stack(hand=args.hand, backend=args.backend, only=args.only, record=args.record, endpoint=args.listen,
+                          view=watch)
     except ValueError as e:
         print(f"rg up: {e}", file=sys.stderr)
         return 2
@@ -79,6 +83,9 @@ def build_parser() -> argparse.ArgumentParser:
     up.add_argument("--only", type=_csv, default=None, metavar="NAME,...",
                     help=f"start only these services (plus the router); known: {', '.join(sorted(SERVICE_MODULES))}")
     up.add_argument("--record", default=None, metavar="FILE.rrd", help="also run the recorder, writing this Rerun file")
+    up.add_argument("--view", action="store_true",
+                    help="watch live: a native Rerun viewer when a display exists, else the web viewer "
+                         "(http://127.0.0.1:9090, printed by the recorder)")
     up.add_argument("--listen", default=DEFAULT_ROUTER_ENDPOINT, metavar="ENDPOINT", help="router endpoint (default: %(default)s)")
     up.add_argument("--alive-timeout", type=float, default=60.0, metavar="S", help="seconds to wait for every service's token")
     up.add_argument("--log-level", default="INFO")
@@ -94,6 +101,7 @@ def build_parser() -> argparse.ArgumentParser:
     demo.register(sub)
     evaluate.register(sub)
     clients.register(sub)
+    view.register(sub)
     return p
 
 

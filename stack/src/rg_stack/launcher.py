@@ -73,8 +73,10 @@ def plan_stack(
     endpoint: str = "tcp/127.0.0.1:7447",
     extra_args: dict[str, Sequence[str]] | None = None,
     python: str = sys.executable,
+    view: str | None = None,
 ) -> StackPlan:
-    """Which processes ``rg up`` starts, with their command lines (pure)."""
+    """Which processes ``rg up`` starts, with their command lines (pure). ``view``: also watch
+    live, ``"native"`` (a spawned Rerun viewer) or ``"web"`` (the web viewer, for no display)."""
     if backend not in BACKEND_SERVICES:
         raise ValueError(f"unknown backend {backend!r}; use one of {sorted(BACKEND_SERVICES)}")
     if only:
@@ -84,7 +86,7 @@ def plan_stack(
         services = list(dict.fromkeys(only))
     else:
         services = list(BACKEND_SERVICES[backend])
-        if record is not None:
+        if record is not None or view is not None:
             services.append(RECORDER)
     extra_args = extra_args or {}
     plan = StackPlan(hand, endpoint)
@@ -93,8 +95,10 @@ def plan_stack(
     # recorder first so that it sees the others arrive
     for name in sorted(services, key=lambda n: n != RECORDER):
         argv = [python, "-m", SERVICE_MODULES[name], "--hand", hand, "--connect", endpoint]
-        if name == RECORDER and record is not None:
-            argv += ["--out", record]
+        if name == RECORDER:
+            argv += ["--out", record if record is not None else ""]
+            if view is not None:  # "native": a spawned viewer; "web": the web viewer served on loopback
+                argv += ["--spawn"] if view == "native" else ["--serve-web"]
         argv += list(extra_args.get(name, ()))
         plan.processes.append(ProcessSpec(name, tuple(argv)))
     return plan

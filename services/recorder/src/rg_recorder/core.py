@@ -67,7 +67,9 @@ DEFAULT_OBJECT = "cube"
 POSE_AXIS_LENGTH_M = 0.03
 """Length of the axes drawn at every object pose."""
 TREE_NODE_RADIUS_M = 0.0004
-WAYPOINT_RADIUS_M = 0.001
+WAYPOINT_RADIUS_M = 0.0025
+PATH_RADIUS_M = 0.001
+PATH_COLOR = (60, 200, 90, 255)
 PREVIEW_BYTES = 48
 """Bytes shown (hex) of a payload that is not MessagePack/JSON."""
 PREVIEW_CHARS = 240
@@ -220,8 +222,9 @@ def _plan_event(key: str, msg: PlanEvent, shape: str = DEFAULT_OBJECT) -> list[O
               LEVEL_INFO if msg.found else LEVEL_WARN),
         LogOp(entity_path(key, "tree", "nodes"), (rr.Points3D(nodes, radii=TREE_NODE_RADIUS_M),)),
         LogOp(entity_path(key, "tree", "edges"), (rr.LineStrips3D(np.asarray(edges, dtype=float).reshape(-1, 2, 3)),)),
-        LogOp(entity_path(key, "waypoints"), (rr.Points3D(path_pts, radii=WAYPOINT_RADIUS_M),)),
-        LogOp(entity_path(key, "path"), (rr.LineStrips3D([path_pts] if len(path_pts) >= 2 else []),)),
+        LogOp(entity_path(key, "waypoints"), (rr.Points3D(path_pts, radii=WAYPOINT_RADIUS_M, colors=[PATH_COLOR]),)),
+        LogOp(entity_path(key, "path"), (rr.LineStrips3D([path_pts] if len(path_pts) >= 2 else [], radii=PATH_RADIUS_M,
+                                                         colors=[PATH_COLOR]),)),
     ]
     ops += scene.ghost_ops(entity_path(key, "ghosts"), msg.waypoints, shape, scene.COLORS["ghost"])
     return ops

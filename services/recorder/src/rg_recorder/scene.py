@@ -159,5 +159,6 @@ def blueprint(hand_id: str = keys.DEFAULT_HAND) -> rrb.Blueprint:
             ),
             column_shares=[3, 2],
         ),
+        rrb.TimePanel(timeline="stamp", play_state="following"),  # live: the newest data; a file: its end
         collapse_panels=True,
     )
