@@ -146,22 +146,16 @@ def touches_table(sim) -> bool:
 
 
 def _close_fingers(sim, cfg) -> np.ndarray:
-    """Revolute fingers to first contact and the grasp's squeeze; the palm stays down."""
-    from rg_sim.mjcf import BASE_DYN
-    from rg_sim.sim import contact_coordinate
+    """Revolute fingers to first contact and the grasp's squeeze (the sim's own closing); the
+    palm stays down."""
+    from rg_sim.sim import close_fingers
 
     q = sim.joint_positions()
-    targets = q.copy()
-    for k, f in enumerate(hand.FINGERS):
-        if f.is_palm:
-            continue
-        j = hand.JOINT_INDEX[f"{f.name}_base"]
-        x, why = contact_coordinate(sim, q, k, j, hand.JOINT_UPPER[j], hand.JOINT_LOWER[j], cfg)
-        if x is None:
-            raise RuntimeError(why)
-        q[j] = x
-        targets[j] = x - cfg.finger_force_n * hand.FINGER_LENGTH_M / BASE_DYN.stiffness
-    sim.data.qpos[sim._qadr] = q
+    contact_q, targets = q.copy(), q.copy()
+    why = close_fingers(sim, q, contact_q, targets, cfg)
+    if why:
+        raise RuntimeError("; ".join(why))
+    sim.data.qpos[sim._qadr] = contact_q
     return targets
 
 

@@ -232,6 +232,23 @@ def contact_coordinate(sim: HandSim, q: np.ndarray, finger: int, joint: int, fre
     return lo, ""
 
 
+def close_fingers(sim: HandSim, q: np.ndarray, contact_q: np.ndarray, targets: np.ndarray, cfg: GraspConfig) -> list[str]:
+    """The revolute fingers, from ``q``, to first contact with the object (into ``contact_q``)
+    and the grasp's squeeze beyond it (into ``targets``); returns why a finger could not."""
+    reasons = []
+    for k, f in enumerate(hand.FINGERS):
+        if f.is_palm:
+            continue
+        j = hand.JOINT_INDEX[f"{f.name}_base"]
+        x, why = contact_coordinate(sim, q, k, j, hand.JOINT_UPPER[j], hand.JOINT_LOWER[j], cfg)
+        if x is None:
+            reasons.append(why)
+            continue
+        contact_q[j] = x
+        targets[j] = x - cfg.finger_force_n * hand.FINGER_LENGTH_M / BASE_DYN.stiffness
+    return reasons
+
+
 def grasp(sim: HandSim, pose: Pose, rng: np.random.Generator, cfg: GraspConfig) -> GraspResult:
     """Close the hand on an object placed at ``pose`` (see module doc of this package's README)."""
     q = open_configuration(rng)
@@ -263,16 +280,7 @@ def grasp(sim: HandSim, pose: Pose, rng: np.random.Generator, cfg: GraspConfig) 
     else:
         contact_q[PALM_INDEX] = x
         targets[PALM_INDEX] = x + cfg.palm_force_n / PALM_DYN.stiffness
-    for k, f in enumerate(hand.FINGERS):
-        if f.is_palm:
-            continue
-        j = hand.JOINT_INDEX[f"{f.name}_base"]
-        x, why = contact_coordinate(sim, q, k, j, hand.JOINT_UPPER[j], hand.JOINT_LOWER[j], cfg)
-        if x is None:
-            reasons.append(why)
-            continue
-        contact_q[j] = x
-        targets[j] = x - cfg.finger_force_n * hand.FINGER_LENGTH_M / BASE_DYN.stiffness
+    reasons += close_fingers(sim, q, contact_q, targets, cfg)
 
     sim.set_joint_positions(contact_q)
     sim.set_targets(targets)
