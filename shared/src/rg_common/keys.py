@@ -52,6 +52,11 @@ def srv_sim_reset(hand: str = DEFAULT_HAND) -> str:
     return f"{root(hand)}/srv/sim/reset"
 
 
+def cmd_stop(hand: str = DEFAULT_HAND) -> str:
+    """E-stop: ``StopCommand`` stop (every motor holds, motion refused) or resume."""
+    return f"{root(hand)}/cmd/stop"
+
+
 def alive(service: str, hand: str = DEFAULT_HAND) -> str:
     return f"{root(hand)}/alive/{_check_hand(service)}"
 
@@ -81,6 +86,21 @@ def event_log(service: str, hand: str = DEFAULT_HAND) -> str:
     return f"{root(hand)}/event/{_check_hand(service)}/log"
 
 
+def srv_emulator_faults(hand: str = DEFAULT_HAND) -> str:
+    """The hand emulator: ``FaultRequest`` -> ``EmulatorStatus`` (inject faults from now on)."""
+    return f"{root(hand)}/srv/emulator/faults"
+
+
+def srv_emulator_status(hand: str = DEFAULT_HAND) -> str:
+    """The hand emulator's counters and records (any payload -> ``EmulatorStatus``)."""
+    return f"{root(hand)}/srv/emulator/status"
+
+
+def srv_stack_swap(hand: str = DEFAULT_HAND) -> str:
+    """A running ``rg up``: ``SwapRequest`` -> ``SwapReply`` (change the hand backend)."""
+    return f"{root(hand)}/srv/stack/swap"
+
+
 def service_of_alive_key(key: str) -> str:
     """``rg/rg3/alive/sim`` -> ``sim``."""
     return key.rsplit("/", 1)[-1]
@@ -95,7 +115,11 @@ def table(hand: str = DEFAULT_HAND) -> list[tuple[str, str]]:
         (state_object_pose_truth(hand), "put: ObjectPose, simulator ground truth"),
         (srv_plan(hand), "queryable: PlanRequest -> PlanReply (planner)"),
         (srv_manipulate(hand), "queryable: ManipulateRequest -> ManipulateReply (controller)"),
-        (srv_sim_reset(hand), "queryable: ResetRequest -> ResetReply (sim)"),
+        (srv_sim_reset(hand), "queryable: ResetRequest -> ResetReply (sim, hand emulator)"),
+        (cmd_stop(hand), "put: StopCommand, e-stop (stop: every motor holds, motion refused) / resume (hand_io)"),
+        (srv_emulator_faults(hand), "queryable: FaultRequest -> EmulatorStatus (hand emulator fault injection)"),
+        (srv_emulator_status(hand), "queryable: -> EmulatorStatus (hand emulator counters)"),
+        (srv_stack_swap(hand), "queryable: SwapRequest -> SwapReply (a running rg up changes the hand backend)"),
         (event_manipulate(hand), "put: ProgressEvent, controller progress"),
         (event_plan(hand), "put: PlanEvent, planner tree trace and path"),
         (f"{root(hand)}/event/<service>/log", "put: LogEvent, service status lines"),

@@ -38,7 +38,8 @@ __all__ = [
     "DETAIL_VALUE_MAX_CHARS", "POSE_ABS_MAX_M", "SCHEMA_FIELD", "SCHEMA_VERSION", "PLAN_POINTS_MIN", "PLAN_POINTS_MAX",
     "PLAN_MAX_ITERATIONS_MAX", "TIMEOUT_MAX_S", "POINT_ABS_MAX_M", "Message", "pose_from_wire",
     "RollerState", "JointCommand", "ObjectPose", "PlanRequest", "PlanReply", "ManipulateRequest", "ManipulateReply",
-    "ResetRequest", "ResetReply", "ErrorReply", "ProgressEvent", "PlanEvent", "LogEvent", "ALL_MESSAGES",
+    "ResetRequest", "ResetReply", "ErrorReply", "ProgressEvent", "PlanEvent", "LogEvent", "StopCommand",
+    "FaultRequest", "EmulatorStatus", "StatusRequest", "SwapRequest", "SwapReply", "ALL_MESSAGES",
 ]
 
 PLAN_POINTS_MIN = 64
@@ -279,7 +280,92 @@ class LogEvent(Message, frozen=True):
     text: str
 
 
+class StopCommand(Message, frozen=True):
+    """``cmd/stop``: ``stop`` holds every motor and refuses motion commands until ``resume``."""
+
+    KIND: ClassVar[str] = "StopCommand"
+    stamp_s: Stamp
+    action: Annotated[str, OneOf(("stop", "resume"))] = "stop"
+    reason: str = ""
+
+
+Rate = Annotated[float, Range(0.0, 1.0)]
+
+
+class FaultRequest(Message, frozen=True):
+    """``srv/emulator/faults``: what the hand emulator should get wrong from now on."""
+
+    KIND: ClassVar[str] = "FaultRequest"
+    drop_rate: Rate = 0.0
+    crc_error_rate: Rate = 0.0
+    teensy_unplugged: bool = False
+    overload: tuple[str, ...] = ()
+    """Servo joints (e.g. ``A_base``) to give an overload hardware error."""
+    seed: Seed = 0
+
+    def _check(self) -> None:
+        bad = [j for j in self.overload if j not in {f"{f.name}_base" for f in hand.FINGERS}]
+        if bad:
+            raise MessageError(f"FaultRequest.overload: not servo joints: {short(bad)}", "unknown_value")
+        if self.drop_rate + self.crc_error_rate > 1.0:
+            raise MessageError("FaultRequest: drop_rate + crc_error_rate > 1", "out_of_range")
+
+
+class EmulatorStatus(Message, frozen=True):
+    """The hand emulator's counters and records (``srv/emulator/status``, the reply of
+    ``srv/emulator/faults``); times are wall-clock seconds, -1 for never; per-servo vectors in
+    the order A, B, C, D (``*_base``), per-channel vectors in the Teensy channel order."""
+
+    KIND: ClassVar[str] = "EmulatorStatus"
+    stamp_s: Stamp
+    dynamixel_replies: Count
+    teensy_replies: Count
+    dropped: Count
+    corrupted: Count
+    servo_last_rx_s: Vector
+    servo_watchdog_trip_s: Vector
+    teensy_last_rx_s: float
+    teensy_watchdog_trip_s: float
+    servo_goal_min: Vector
+    """Joint units: the smallest goal ever written to each servo (nan: none)."""
+    servo_goal_max: Vector
+    channel_target_min: Vector
+    channel_target_max: Vector
+    position: Vector
+    """The 12 joints now (spec order)."""
+    velocity: Vector
+    hw_error: tuple[int, ...]
+    teensy_rx_errors: Count
+
+
+class StatusRequest(Message, frozen=True):
+    """An empty request (``srv/emulator/status``)."""
+
+    KIND: ClassVar[str] = "StatusRequest"
+
+
+class SwapRequest(Message, frozen=True):
+    """``srv/stack/swap``: stop the running hand backend, start ``to``."""
+
+    KIND: ClassVar[str] = "SwapRequest"
+    to: Annotated[str, OneOf(("sim", "emulated", "hardware"))]
+    timeout_s: Timeout = 60.0
+
+
+class SwapReply(Message, frozen=True):
+    KIND: ClassVar[str] = "SwapReply"
+    ok: bool
+    backend: str
+    """The backend running after the request."""
+    detail: str = ""
+    stopped: tuple[str, ...] = ()
+    started: tuple[str, ...] = ()
+    kept: tuple[tuple[str, int], ...] = ()
+    """(name, pid) of the processes left running (controller, planner, ...)."""
+
+
 ALL_MESSAGES: tuple[type[Message], ...] = (
     RollerState, JointCommand, ObjectPose, PlanRequest, PlanReply, ManipulateRequest, ManipulateReply,
-    ResetRequest, ResetReply, ErrorReply, ProgressEvent, PlanEvent, LogEvent,
+    ResetRequest, ResetReply, ErrorReply, ProgressEvent, PlanEvent, LogEvent, StopCommand, FaultRequest,
+    EmulatorStatus, StatusRequest, SwapRequest, SwapReply,
 )

@@ -107,9 +107,19 @@ class ServiceNode:
     def announce(self) -> None:
         """Declare the liveliness token ``rg/<hand>/alive/<service>`` (once): call it when
         every subscriber and queryable is declared, so that 'alive' means 'ready'."""
-        if self._token is None and self.session is not None:
+        if self._token is None and self.session is not None and not self.stopping:
             self._token = self.session.liveliness().declare_token(keys.alive(self.service, self.hand))
             log.info("%s ready as %s", self.service, keys.alive(self.service, self.hand))
+
+    def withdraw(self) -> None:
+        """Undeclare the liveliness token (the service is up but unusable); ``announce`` again later."""
+        if self._token is not None:
+            try:
+                self._token.undeclare()
+            except Exception:
+                pass
+            self._token = None
+            log.info("%s withdrew %s", self.service, keys.alive(self.service, self.hand))
 
     def __exit__(self, *exc) -> None:
         self.close()
