@@ -13,18 +13,25 @@ from __future__ import annotations
 
 import argparse
 import logging
+import shutil
+import subprocess
 import sys
+import tempfile
 import threading
 
-from rg_common import keys
+import zenoh
+
+from rg_common import codec, keys
+from rg_common.errors import MessageError
+from rg_common.messages import ErrorReply, SwapReply, SwapRequest
 from rg_common.runtime import configure_logging, install_stop_signals
-from rg_common.zconfig import DEFAULT_ROUTER_ENDPOINT
+from rg_common.zconfig import DEFAULT_ROUTER_ENDPOINT, make_config
 
 from rg_lab import cli as lab_cli
 from rg_lab.eval import evaluate
 
 from . import clients, demo
-from .launcher import BACKEND_SERVICES, SERVICE_MODULES, Stack, plan_stack
+from .launcher import BACKEND_SERVICES, SERVICE_MODULES, HardwarePorts, Stack, backend_args, plan_stack
 
 log = logging.getLogger("rg")
 
@@ -35,18 +42,30 @@ def _csv(value: str) -> list[str]:
 
 def cmd_up(args: argparse.Namespace) -> int:
     configure_logging("rg-up", args.log_level)
+    run_dir = tempfile.mkdtemp(prefix=f"rg-{args.hand}-")
+    ports = HardwarePorts(args.dynamixel_port, args.teensy_port, args.hw_config)
     try:
-        plan = plan_stack(hand=args.hand, backend=args.backend, only=args.only, record=args.record, endpoint=args.listen)
-    except ValueError as e:
-        print(f"rg up: {e}", file=sys.stderr)
-        return 2
+        try:
+            plan = plan_stack(hand=args.hand, backend=args.backend, only=args.only, record=args.record, endpoint=args.listen,
+                              extra_args=backend_args(args.backend, run_dir, ports))
+        except ValueError as e:
+            print(f"rg up: {e}", file=sys.stderr)
+            return 2
+        return _run_up(args, plan, lambda b: backend_args(b, run_dir, ports))
+    finally:
+        shutil.rmtree(run_dir, ignore_errors=True)
+
+
+def _run_up(args: argparse.Namespace, plan, swap_args) -> int:
     stop = threading.Event()
     install_stop_signals(stop)
     print(f"rg up: hand {args.hand}, backend {args.backend}, router on {args.listen}; starting {', '.join(plan.names)}", flush=True)
     stack = Stack(plan, echo=lambda s: print(f"rg up: {s}", flush=True))
     stack.stop_event = stop
+    stack.swap_backend_args = swap_args
     try:
         with stack:
+            stack.serve_swap()
             if stack.wait_alive(args.alive_timeout):
                 print("rg up: all services alive; Ctrl-C to stop", flush=True)
             elif not stop.is_set():
@@ -57,6 +76,41 @@ def cmd_up(args: argparse.Namespace) -> int:
         return 1
     print("rg up: stopped", flush=True)
     return 0
+
+
+def cmd_swap(args: argparse.Namespace) -> int:
+    """Ask a running ``rg up`` (srv/stack/swap) to change the hand backend."""
+    req = SwapRequest(to=args.to, timeout_s=args.timeout)
+    with zenoh.open(make_config(connect=[args.connect])) as s:
+        replies = list(s.get(keys.srv_stack_swap(args.hand), payload=codec.encode(req), encoding=codec.MSGPACK_ENCODING,
+                             timeout=args.timeout + 15.0))
+    for r in replies:
+        try:
+            if r.ok is not None:
+                rep = codec.decode(SwapReply, r.ok.payload.to_bytes())
+                kept = ", ".join(f"{n} (pid {p})" for n, p in rep.kept)
+                print(f"rg swap: {'ok' if rep.ok else 'FAILED'}: backend {rep.backend}; stopped {', '.join(rep.stopped) or '-'}; "
+                      f"started {', '.join(rep.started)}; kept {kept}" + (f"; {rep.detail}" if rep.detail else ""))
+                return 0 if rep.ok else 1
+            err = codec.decode(ErrorReply, r.err.payload.to_bytes())
+            print(f"rg swap: refused: {err.error}: {err.detail}", file=sys.stderr)
+            return 1
+        except MessageError:
+            print(f"rg swap: unexpected reply {r!r}", file=sys.stderr)
+            return 1
+    print(f"rg swap: no running 'rg up' answers {keys.srv_stack_swap(args.hand)} on {args.connect}", file=sys.stderr)
+    return 1
+
+
+def cmd_hand(args: argparse.Namespace) -> int:
+    """``rg hand scan``: rg-hand-io's scan (a separate process: the stack imports no service)."""
+    argv = [sys.executable, "-m", "rg_hand_io", "scan"]
+    for flag, v in (("--dynamixel-port", args.dynamixel_port), ("--teensy-port", args.teensy_port), ("--hw-config", args.hw_config)):
+        if v:
+            argv += [flag, v]
+    if args.all_bauds:
+        argv.append("--all-bauds")
+    return subprocess.call(argv)
 
 
 def cmd_keys(args: argparse.Namespace) -> int:
@@ -75,7 +129,10 @@ def build_parser() -> argparse.ArgumentParser:
                                     "stop all of them on Ctrl-C/SIGTERM. Nothing is restarted: if one exits, all stop.")
     up.add_argument("--hand", default=keys.DEFAULT_HAND, help="hand id (default: %(default)s)")
     up.add_argument("--backend", choices=sorted(BACKEND_SERVICES), default="sim",
-                    help="sim: " + ", ".join(BACKEND_SERVICES["sim"]) + "; hardware: " + ", ".join(BACKEND_SERVICES["hardware"]))
+                    help="; ".join(f"{b}: {', '.join(v)}" for b, v in BACKEND_SERVICES.items()))
+    up.add_argument("--dynamixel-port", default=None, help="hardware: the servos' USB adapter (default: the config's)")
+    up.add_argument("--teensy-port", default=None, help="hardware: the Teensy (default: the config's)")
+    up.add_argument("--hw-config", default=None, metavar="FILE.toml", help="hardware/emulated: calibration and settings")
     up.add_argument("--only", type=_csv, default=None, metavar="NAME,...",
                     help=f"start only these services (plus the router); known: {', '.join(sorted(SERVICE_MODULES))}")
     up.add_argument("--record", default=None, metavar="FILE.rrd", help="also run the recorder, writing this Rerun file")
@@ -83,6 +140,21 @@ def build_parser() -> argparse.ArgumentParser:
     up.add_argument("--alive-timeout", type=float, default=60.0, metavar="S", help="seconds to wait for every service's token")
     up.add_argument("--log-level", default="INFO")
     up.set_defaults(func=cmd_up)
+
+    sw = sub.add_parser("swap", help="change the hand backend of a running rg up (controller and planner keep running)")
+    sw.add_argument("--to", choices=("sim", "emulated", "hardware"), required=True)
+    sw.add_argument("--hand", default=keys.DEFAULT_HAND)
+    sw.add_argument("--connect", default=DEFAULT_ROUTER_ENDPOINT, metavar="ENDPOINT")
+    sw.add_argument("--timeout", type=float, default=60.0, help="seconds for the new backend to come alive")
+    sw.set_defaults(func=cmd_swap)
+
+    hd = sub.add_parser("hand", help="the real hand: rg hand scan lists the servos and the Teensy that answer")
+    hd.add_argument("action", choices=("scan",))
+    hd.add_argument("--dynamixel-port", default=None)
+    hd.add_argument("--teensy-port", default=None)
+    hd.add_argument("--hw-config", default=None)
+    hd.add_argument("--all-bauds", action="store_true")
+    hd.set_defaults(func=cmd_hand)
 
     k = sub.add_parser("keys", help="print the key-expressions of a hand")
     k.add_argument("--hand", default=keys.DEFAULT_HAND)

@@ -10,6 +10,7 @@ from __future__ import annotations
 
 import logging
 import os
+import queue
 import signal
 import subprocess
 import sys
@@ -21,6 +22,9 @@ from dataclasses import dataclass, field
 import zenoh
 
 from rg_common import keys
+from rg_common.errors import MessageError
+from rg_common.messages import SwapReply, SwapRequest
+from rg_common.runtime import answer_query
 from rg_common.zconfig import make_config
 
 log = logging.getLogger("rg.up")
@@ -42,6 +46,7 @@ class ProcessSpec:
 
 SERVICE_MODULES = {
     "sim": "rg_sim",
+    "hand_emulator": "rg_sim.emulator",
     "hand_io": "rg_hand_io",
     "tracker": "rg_tracker",
     "controller": "rg_controller",
@@ -50,8 +55,45 @@ SERVICE_MODULES = {
 }
 BACKEND_SERVICES = {
     "sim": ("sim", "controller", "planner"),
+    "emulated": ("hand_emulator", "hand_io", "controller", "planner"),
     "hardware": ("hand_io", "tracker", "controller", "planner"),
 }
+BACKEND_PROCESSES = {
+    "sim": ("sim",),
+    "emulated": ("hand_emulator", "hand_io"),
+    "hardware": ("hand_io", "tracker"),
+}
+"""What ``rg swap`` stops and starts; everything else (controller, planner, recorder) stays."""
+EMULATED_HAND_IO_ARGS = ("--latency-timer-ms", "4", "--teensy-timeout-ms", "10", "--fault-after-s", "1.0")
+"""Reply timeouts of the emulated hand (the SDK waits 2 x latency + 2 ms): the emulator is a
+Python process sharing the CPUs with the whole stack, so it answers later than a servo behind a
+USB adapter with a 1 ms timer; a real hand keeps the config's values."""
+
+
+@dataclass(frozen=True)
+class HardwarePorts:
+    dynamixel_port: str | None = None
+    teensy_port: str | None = None
+    hw_config: str | None = None
+
+
+def backend_args(backend: str, run_dir: str, ports: HardwarePorts = HardwarePorts()) -> dict[str, list[str]]:
+    """Extra command-line arguments of the backend's processes (pure)."""
+    if backend == "emulated":
+        dxl, teensy = os.path.join(run_dir, "dynamixel"), os.path.join(run_dir, "teensy")
+        cfg = ["--hw-config", ports.hw_config] if ports.hw_config else []
+        return {"hand_emulator": ["--dynamixel-link", dxl, "--teensy-link", teensy, *cfg],
+                "hand_io": ["--dynamixel-port", dxl, "--teensy-port", teensy, *EMULATED_HAND_IO_ARGS, *cfg]}
+    if backend == "hardware":
+        a = []
+        if ports.dynamixel_port:
+            a += ["--dynamixel-port", ports.dynamixel_port]
+        if ports.teensy_port:
+            a += ["--teensy-port", ports.teensy_port]
+        if ports.hw_config:
+            a += ["--hw-config", ports.hw_config]
+        return {"hand_io": a}
+    return {}
 
 
 @dataclass
@@ -59,6 +101,7 @@ class StackPlan:
     hand: str
     endpoint: str
     processes: list[ProcessSpec] = field(default_factory=list)
+    backend: str = "sim"
 
     @property
     def names(self) -> list[str]:
@@ -97,7 +140,12 @@ def plan_stack(
             argv += ["--out", record]
         argv += list(extra_args.get(name, ()))
         plan.processes.append(ProcessSpec(name, tuple(argv)))
+    plan.backend = backend
     return plan
+
+
+def service_spec(name: str, hand: str, endpoint: str, extra: Sequence[str] = (), python: str = sys.executable) -> ProcessSpec:
+    return ProcessSpec(name, (python, "-m", SERVICE_MODULES[name], "--hand", hand, "--connect", endpoint, *extra))
 
 
 class Stack:
@@ -112,7 +160,11 @@ class Stack:
         self._alive_lock = threading.Lock()
         self._session: zenoh.Session | None = None
         self._sub = None
+        self._swap_q = None
         self.stop_event = threading.Event()
+        self.procs_lock = threading.RLock()
+        self.swap_backend_args: Callable[[str], dict[str, list[str]]] = lambda _b: {}
+        """backend -> extra arguments of its processes (set by ``rg up``)."""
 
     # ------------------------------------------------------------------ lifecycle
     def __enter__(self) -> "Stack":
@@ -129,8 +181,60 @@ class Stack:
     def _spawn(self, spec: ProcessSpec) -> None:
         # own process group: a Ctrl-C in the terminal reaches the launcher only, which then
         # stops the children in order
-        self.procs[spec.name] = subprocess.Popen(spec.argv, env=self.env, start_new_session=True)
+        with self.procs_lock:
+            self.procs[spec.name] = subprocess.Popen(spec.argv, env=self.env, start_new_session=True)
         self.echo(f"started {spec.name} (pid {self.procs[spec.name].pid})")
+
+    # ------------------------------------------------------------------ swap
+    def serve_swap(self) -> None:
+        """Answer ``srv/stack/swap`` (SwapRequest -> SwapReply) from a worker thread."""
+        assert self._session is not None
+        q: queue.Queue = queue.Queue()
+        self._swap_q = self._session.declare_queryable(keys.srv_stack_swap(self.plan.hand), q.put)
+        key = keys.srv_stack_swap(self.plan.hand)
+
+        def worker() -> None:
+            while not self.stop_event.is_set():
+                try:
+                    query = q.get(timeout=0.1)
+                except queue.Empty:
+                    continue
+                with query:
+                    answer_query(query, key, SwapRequest, self.swap)
+
+        threading.Thread(target=worker, name="rg-up-swap", daemon=True).start()
+
+    def swap(self, req: SwapRequest) -> SwapReply:
+        """Stop the running backend's processes, start ``req.to``'s, wait for their tokens."""
+        if self.stop_event.is_set():
+            raise MessageError("the stack is stopping", "unavailable")
+        old = self.plan.backend
+        with self.procs_lock:
+            stopping = [(n, self.procs.pop(n)) for n in BACKEND_PROCESSES.get(old, ()) if n in self.procs]
+            self.plan.processes = [p for p in self.plan.processes if p.name not in dict(stopping)]
+        self.echo(f"swap {old} -> {req.to}: stopping {', '.join(n for n, _ in stopping) or 'nothing'}")
+        stop_processes(stopping, self.echo)
+        extra = self.swap_backend_args(req.to)
+        specs = [service_spec(n, self.plan.hand, self.plan.endpoint, extra.get(n, ())) for n in BACKEND_PROCESSES[req.to]]
+        with self.procs_lock:
+            for spec in specs:
+                self._spawn(spec)
+                self.plan.processes.append(spec)
+            self.plan.backend = req.to
+            kept = tuple((n, p.pid) for n, p in self.procs.items() if n not in {s.name for s in specs})
+        want = {s.name for s in specs}
+        deadline = time.monotonic() + req.timeout_s
+        while time.monotonic() < deadline and not self.stop_event.is_set():
+            with self._alive_lock:
+                if want <= self.alive:
+                    break
+            time.sleep(POLL_S)
+        with self._alive_lock:
+            missing = sorted(want - self.alive)
+        ok = not missing
+        detail = "" if ok else f"not alive after {req.timeout_s:.0f} s: {', '.join(missing)}"
+        self.echo(f"swap {old} -> {req.to}: " + ("done" if ok else detail))
+        return SwapReply(ok, req.to, detail, tuple(n for n, _ in stopping), tuple(sorted(want)), kept)
 
     def start(self) -> None:
         router, *rest = self.plan.processes
@@ -162,7 +266,8 @@ class Stack:
                 self.echo(f"gone: {name}")
 
     def expected_tokens(self) -> set[str]:
-        return {p.name for p in self.plan.processes if p.has_token}
+        with self.procs_lock:
+            return {p.name for p in self.plan.processes if p.has_token}
 
     def wait_alive(self, timeout_s: float = 60.0) -> bool:
         """Wait for every started service's liveliness token; False on timeout."""
@@ -181,10 +286,11 @@ class Stack:
         return not missing
 
     def _check_exits(self) -> None:
-        for name, proc in self.procs.items():
-            code = proc.poll()
-            if code is not None:
-                raise ProcessExited(name, code)
+        with self.procs_lock:
+            for name, proc in self.procs.items():
+                code = proc.poll()
+                if code is not None:
+                    raise ProcessExited(name, code)
 
     def supervise(self) -> None:
         """Block until stop is requested; raise ProcessExited when a child ends on its own."""
@@ -193,6 +299,9 @@ class Stack:
 
     def stop(self) -> None:
         self.stop_event.set()
+        if self._swap_q is not None:
+            self._swap_q.undeclare()
+            self._swap_q = None
         if self._sub is not None:
             self._sub.undeclare()
             self._sub = None
@@ -200,7 +309,8 @@ class Stack:
             self._session.close()
             self._session = None
         # services (together) first, then the recorder (it records their goodbyes), the router last
-        names = list(self.procs)
+        with self.procs_lock:
+            names = list(self.procs)
         for group in ([n for n in names if n not in (ROUTER, RECORDER)], [RECORDER], [ROUTER]):
             stop_processes([(n, self.procs[n]) for n in group if n in self.procs], self.echo)
         self.procs.clear()

@@ -12,6 +12,9 @@
   ``core.execution``); a drop ends the motion. When the planner finds no path the goal is
   driven to straight (``--no-straight-without-plan``: answer ``no plan found`` instead); an
   unreachable planner is an error either way.
+* A motion in flight when the hand backend changes (``rg swap``, a backend restarting) ends at
+  once with reason ``backend_changed`` (the new hand's object pose would otherwise read as a
+  jump, i.e. a false drop); ask again once the new backend is alive.
 * Progress events on ``event/controller/progress``.
 * The core steps once per control period of the hand's own clock (``stamp_s`` of
   ``state/rollers``), so it keeps in step with a sim running faster than real time.
@@ -119,6 +122,8 @@ class ControllerApp:
         self.progress_pub = node.publisher(keys.event_manipulate(h))
         self._backends: set[str] = set()
         self._backend_lock = threading.Lock()
+        self.backend_changes = 0
+        """Counts hand-backend tokens coming and going (a swap ends a motion in flight)."""
         node.watch_liveliness(keys.alive_all(h), self._on_alive)
         self.commands_sent = 0
         self.holding_reason = ""
@@ -138,6 +143,7 @@ class ControllerApp:
                 self._backends.add(name)
             else:
                 self._backends.discard(name)
+            self.backend_changes += 1
 
     def backends(self) -> set[str]:
         with self._backend_lock:
@@ -245,8 +251,17 @@ class ControllerApp:
         period = self.core.control_period_s
         last_stamp = -math.inf
         pose: Pose | None = None
+        changes0 = self.backend_changes
+        reason = ""
         while not run.done:
             if self.node.stopping or time.monotonic() > deadline:
+                run.abort(Termination.TIMEOUT)
+                break
+            if self.backend_changes != changes0:
+                # another hand (or the same one restarted) would make the object's pose jump:
+                # that is no drop, and no motion should continue on it unasked
+                reason = "backend_changed"
+                self.node.log_event("warning", "hand backend changed during the motion: stopped; ask again")
                 run.abort(Termination.TIMEOUT)
                 break
             if not self.rollers.wait_newer(count, self.cfg.deadline_s):
@@ -278,7 +293,7 @@ class ControllerApp:
         if pose is None:
             pose = self.pose.get()[0].pose if self.pose.get() else goal
         e_p, e_q = pose_errors(goal, pose)
-        return ManipulateReply(run.success, last.termination.value, pose, e_p, e_q, run.total_steps, reported)
+        return ManipulateReply(run.success, reason or last.termination.value, pose, e_p, e_q, run.total_steps, reported)
 
     def _initial_targets(self) -> np.ndarray | None:
         """What the joints are servoing to now: the hand's reported targets, else the last full

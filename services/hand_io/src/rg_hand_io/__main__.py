@@ -9,6 +9,7 @@ from __future__ import annotations
 
 import argparse
 import sys
+from dataclasses import replace
 from pathlib import Path
 
 from rg_common import hardware as hw
@@ -29,6 +30,9 @@ def build_parser() -> argparse.ArgumentParser:
     g.add_argument("--write-config", default=None, metavar="FILE.toml", help="write the commented template and exit")
     g.add_argument("--dynamixel-port", default=None, help="override the config's Dynamixel port")
     g.add_argument("--teensy-port", default=None, help="override the config's Teensy port")
+    g.add_argument("--latency-timer-ms", type=int, default=None, help="override the config's dynamixel.latency_timer_ms")
+    g.add_argument("--teensy-timeout-ms", type=float, default=None, help="override the config's teensy.reply_timeout_ms")
+    g.add_argument("--fault-after-s", type=float, default=None, help="override the config's loop.fault_after_s")
     return p
 
 
@@ -82,6 +86,13 @@ def main(argv: list[str] | None = None) -> int:
         return 0
     try:
         cfg = hw.load_config(args.hw_config).with_ports(args.dynamixel_port, args.teensy_port)
+        if args.latency_timer_ms is not None:
+            cfg = replace(cfg, dynamixel=replace(cfg.dynamixel, latency_timer_ms=args.latency_timer_ms))
+        if args.teensy_timeout_ms is not None:
+            cfg = replace(cfg, teensy=replace(cfg.teensy, reply_timeout_ms=args.teensy_timeout_ms))
+        if args.fault_after_s is not None:
+            cfg = replace(cfg, loop=replace(cfg.loop, fault_after_s=args.fault_after_s))
+        hw.validate(cfg)
     except hw.ConfigError as e:
         print(f"rg-hand-io: {e}", file=sys.stderr)
         return 2

@@ -11,7 +11,8 @@ Error Status is read.
 Faults: a device without a good answer for ``loop.fault_after_s``, a servo hardware error
 that the reboot policy does not clear, a Teensy FAULT bit: hand_io withdraws its liveliness
 token (the controller then sees no hand backend), says why on ``event/hand_io/log``, and
-tries to reconnect every ``RECONNECT_S``.
+tries to reconnect every ``RECONNECT_S`` (torque is left as it is: the servos' Bus Watchdog
+and the board's watchdog stop the motors; torque goes off when hand_io exits).
 """
 
 from __future__ import annotations
@@ -237,7 +238,10 @@ class HandIo:
                 except DeviceError as e:
                     self._set_healthy(False, str(e))
                     log.error("fault: %s", e)
-                    self.disconnect(torque_off=True)
+                    # torque stays as it is: a servo that hears nothing stops by its Bus Watchdog, and
+                    # the reconnect (a warm start) carries on from the goals it holds; a servo whose
+                    # hardware error persists has its torque off already
+                    self.disconnect(torque_off=False)
                     connected = False
                     self.node.wait(RECONNECT_S)
                     continue

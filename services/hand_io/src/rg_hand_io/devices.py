@@ -23,6 +23,7 @@ from .core import ServoReading
 log = logging.getLogger("rg.hand_io")
 
 PING_TRIES = 3
+SERIAL_READ_BLOCK_S = 0.0005
 REBOOT_WAIT_S = 0.5
 
 
@@ -119,6 +120,9 @@ class DynamixelBus:
         try:
             if not self.port.openPort() or not self.port.setBaudRate(self.d.baud):
                 raise DeviceError(f"cannot open {self.d.port} at {self.d.baud} baud")
+            # the SDK polls with a zero timeout (a busy loop that takes a core); a short blocking
+            # read waits for the reply's bytes instead, without changing the SDK's own timeouts
+            self.port.ser.timeout = SERIAL_READ_BLOCK_S
         except serial.SerialException as e:
             raise DeviceError(f"cannot open {self.d.port}: {e}") from None
         self.sync_read = sdk.GroupSyncRead(self.port, self.ph, hw.SYNC_READ_START, hw.SYNC_READ_LENGTH)

@@ -60,6 +60,8 @@ class Recorder:
 
     def status(self) -> EmulatorStatus:
         emu = self.emu
+        with emu.sim_lock:
+            q, qd = emu.sim.joint_positions(), emu.sim.joint_velocities()
         with emu.lock:
             joints = list(emu.servos)
             cfg = emu.cfg
@@ -78,7 +80,6 @@ class Recorder:
             last_rx = [(emu.servos[j].last_rx_s + self.mono_to_wall) if emu.servos[j].last_rx_s is not None else -1.0
                        for j in joints]
             t_rx = emu.teensy.last_rx_s + self.mono_to_wall if emu.teensy.last_rx_s is not None else -1.0
-            q, qd = emu.sim.joint_positions(), emu.sim.joint_velocities()
             r = emu.replies
             return EmulatorStatus(
                 stamp_s=time.time(), dynamixel_replies=r["dynamixel"], teensy_replies=r["teensy"], dropped=r["dropped"],

@@ -124,6 +124,9 @@ class EmulatedHand:
         self.cfg = config
         self.faults = faults or Faults()
         self.lock = threading.Lock()
+        """Guards the devices' registers (the I/O threads answer under it, never waiting for physics)."""
+        self.sim_lock = threading.Lock()
+        """Guards the MuJoCo model (physics chunks, resets)."""
         self.sim = HandSim(object_name)
         self.baud = config.dynamixel.baud
         self.servos = {s.joint: Servo(s.id, self.baud, boot_torque) for s in config.dynamixel.servos}
@@ -153,8 +156,9 @@ class EmulatedHand:
                               for c, i in zip(self.cfg.teensy.channels, CHANNEL_INDEX)]
         self._write_presents(now_s)
 
-    def _write_presents(self, now_s: float) -> None:
-        q, qd, eff = self.sim.joint_positions(), self.sim.joint_velocities(), self.sim.joint_efforts()
+    def _write_presents(self, now_s: float, q=None, qd=None, eff=None) -> None:
+        if q is None:
+            q, qd, eff = self.sim.joint_positions(), self.sim.joint_velocities(), self.sim.joint_efforts()
         for joint, s in self.servos.items():
             sc = self.cfg.servo(joint)
             i = SERVO_INDEX[joint]
@@ -164,9 +168,8 @@ class EmulatedHand:
         self.teensy.control([hw.joint_to_channel(c, float(q[i])) for c, i in zip(chans, CHANNEL_INDEX)],
                             [c.sign * float(qd[i]) for c, i in zip(chans, CHANNEL_INDEX)], now_s)
 
-    def _apply_goals(self) -> None:
-        q = self.sim.targets()
-        pos = self.sim.joint_positions()
+    def _goal_targets(self, q: np.ndarray, pos: np.ndarray) -> np.ndarray:
+        """The joint targets the devices' registers ask for (under ``lock``)."""
         for joint, s in self.servos.items():
             i = SERVO_INDEX[joint]
             if s.torque:
@@ -175,17 +178,22 @@ class EmulatedHand:
                 q[i] = pos[i]
         for c, i, v in zip(self.cfg.teensy.channels, CHANNEL_INDEX, self.teensy.target):
             q[i] = hw.channel_to_joint(c, v)
-        self.sim.set_targets(q)
+        return q
 
     # ------------------------------------------------------------ physics
     def physics_step(self, now_s: float) -> None:
         """One chunk: goals in, physics, presents out, watchdogs."""
-        with self.lock:
-            for s in self.servos.values():
-                s.tick(now_s)
-            self._apply_goals()
+        with self.sim_lock:
+            q, pos = self.sim.targets(), self.sim.joint_positions()
+            with self.lock:
+                for s in self.servos.values():
+                    s.tick(now_s)
+                q = self._goal_targets(q, pos)
+            self.sim.set_targets(q)
             self.sim.step(max(1, int(round(CHUNK_S / self.sim.timestep_s))))
-            self._write_presents(now_s)
+            state = self.sim.joint_positions(), self.sim.joint_velocities(), self.sim.joint_efforts()
+            with self.lock:
+                self._write_presents(now_s, *state)
             self.chunks += 1
         if self.on_chunk is not None:
             self.on_chunk(self)
@@ -203,14 +211,16 @@ class EmulatedHand:
                 anchor, n = time.monotonic(), 0
 
     def reset(self, object_name: str, pose: Pose, seed: int = 0) -> GraspResult:
-        with self.lock:
+        """Place and grasp (physics paused; the devices keep answering with their last values)."""
+        with self.sim_lock:
             res = self.sim.reset(object_name, pose, seed)
             self.last_reset = res
-            self._sync_registers_from_sim(time.monotonic())
+            with self.lock:
+                self._sync_registers_from_sim(time.monotonic())
         return res
 
     def object_pose(self) -> Pose:
-        with self.lock:
+        with self.sim_lock:
             return self.sim.object_pose()
 
     # ------------------------------------------------------------ wire
@@ -302,5 +312,5 @@ class EmulatedHand:
             self.servos[joint].inject_error(hw.HwError.OVERLOAD)
 
     def joint_state(self) -> tuple[np.ndarray, np.ndarray]:
-        with self.lock:
+        with self.sim_lock:
             return self.sim.joint_positions(), self.sim.joint_velocities()
