@@ -77,4 +77,28 @@ EXAMPLES: dict[str, tuple[m.Message, dict]] = {
         m.LogEvent(1700000004.0, "warning", "holding: state is 0.3 s old"),
         {"schema": 1, "stamp_s": 1700000004.0, "level": "warning", "text": "holding: state is 0.3 s old"},
     ),
+    "StopCommand": (
+        m.StopCommand(1700000005.0, "stop", "operator"),
+        {"schema": 1, "stamp_s": 1700000005.0, "action": "stop", "reason": "operator"},
+    ),
+    "FaultRequest": (
+        m.FaultRequest(0.01, 0.02, False, ("A_base",), 3),
+        {"schema": 1, "drop_rate": 0.01, "crc_error_rate": 0.02, "teensy_unplugged": False, "overload": ["A_base"], "seed": 3},
+    ),
+    "EmulatorStatus": (
+        m.EmulatorStatus(1700000006.0, 10, 11, 1, 2, (1.0,) * 4, (-1.0,) * 4, 1.5, -1.0, (0.0,) * 4, (0.1,) * 4, (0.0,) * 8,
+                         (0.2,) * 8, POS12, VEL12, (0, 32, 0, 0), 3),
+        {"schema": 1, "stamp_s": 1700000006.0, "dynamixel_replies": 10, "teensy_replies": 11, "dropped": 1, "corrupted": 2,
+         "servo_last_rx_s": [1.0] * 4, "servo_watchdog_trip_s": [-1.0] * 4, "teensy_last_rx_s": 1.5,
+         "teensy_watchdog_trip_s": -1.0, "servo_goal_min": [0.0] * 4, "servo_goal_max": [0.1] * 4,
+         "channel_target_min": [0.0] * 8, "channel_target_max": [0.2] * 8, "position": list(POS12), "velocity": list(VEL12),
+         "hw_error": [0, 32, 0, 0], "teensy_rx_errors": 3},
+    ),
+    "StatusRequest": (m.StatusRequest(), {"schema": 1}),
+    "SwapRequest": (m.SwapRequest("emulated", 30.0), {"schema": 1, "to": "emulated", "timeout_s": 30.0}),
+    "SwapReply": (
+        m.SwapReply(True, "emulated", "", ("sim",), ("hand_emulator", "hand_io"), (("controller", 12), ("planner", 13))),
+        {"schema": 1, "ok": True, "backend": "emulated", "detail": "", "stopped": ["sim"], "started": ["hand_emulator", "hand_io"],
+         "kept": [["controller", 12], ["planner", 13]]},
+    ),
 }

@@ -29,7 +29,8 @@ def _console_scripts() -> set[str]:
 def test_compose_profiles_match_the_launcher_backends():
     services = _compose()["services"]
     for profile, names in BACKEND_SERVICES.items():
-        in_profile = {n for n, s in services.items() if profile in s.get("profiles", [])}
+        # a service configured differently per profile has one compose entry per profile: NAME_<profile>
+        in_profile = {n.removesuffix(f"_{profile}") for n, s in services.items() if profile in s.get("profiles", [])}
         assert in_profile == set(names) | {"router", "recorder"}, profile
 
 
