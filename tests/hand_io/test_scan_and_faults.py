@@ -1,0 +1,63 @@
+"""``rg hand scan`` on the emulated ports, and faults injected at run time through
+``srv/emulator/faults``: an overloaded servo is rebooted by hand_io's policy; an unplugged
+Teensy makes hand_io withdraw its liveliness and say why, and it comes back when replugged."""
+
+from __future__ import annotations
+
+import subprocess
+import sys
+import time
+
+import pytest
+
+from rg_common import codec, keys
+from rg_common.messages import EmulatorStatus, FaultRequest
+
+from tests.hand_io.test_service import States, emulated_hand, status
+from tests.zenoh_helpers import Liveliness, client, router, wait_for
+
+from rg_sim.emulator.hand import EmulatedHand
+
+
+def test_rg_hand_scan_lists_the_servos_and_the_teensy():
+    with EmulatedHand() as emu:
+        out = subprocess.run([sys.executable, "-m", "rg_stack", "hand", "scan", "--dynamixel-port", emu.dxl_pty.path,
+                              "--teensy-port", emu.teensy_pty.path], capture_output=True, text=True, timeout=60)
+    assert out.returncode == 0, out.stdout + out.stderr
+    assert out.stdout.count("XM430-W350") == 4
+    for joint in ("A_base", "B_base", "C_base", "D_base"):
+        assert f"config: {joint}" in out.stdout
+    assert "protocol 1" in out.stdout and "8 channels" in out.stdout
+
+
+def _faults(session, req: FaultRequest) -> EmulatorStatus:
+    for r in session.get(keys.srv_emulator_faults(), payload=codec.encode(req), timeout=5.0):
+        return codec.decode(EmulatorStatus, r.ok.payload.to_bytes())
+    raise AssertionError("no reply")
+
+
+@pytest.mark.slow
+def test_overload_reboot_and_teensy_unplug(tmp_path):
+    with router() as ep, client(ep) as s, emulated_hand(tmp_path, ep) as (emu, hio):
+        states = States(s)
+        alive = Liveliness(s, keys.alive("hand_io"))
+        try:
+            assert wait_for(lambda: len(states.items) > 100 and alive.present, 40.0)
+            st = _faults(s, FaultRequest(overload=("B_base",)))
+            assert st.hw_error[1] == 0x20
+            assert wait_for(lambda: any("B_base: hardware error ['overload']: rebooting" in m.text for m in states.logs), 5.0)
+            assert wait_for(lambda: status(s).hw_error[1] == 0, 5.0)
+            n = len(states.items)
+            assert wait_for(lambda: len(states.items) > n + 50, 5.0)  # publishing again
+            _faults(s, FaultRequest(teensy_unplugged=True))
+            assert wait_for(lambda: not alive.present, 5.0)
+            assert any("hand unusable" in m.text for m in states.logs)
+            n = len(states.items)
+            time.sleep(0.5)
+            assert len(states.items) - n < 5  # nothing published while a device is silent
+            _faults(s, FaultRequest(teensy_unplugged=False))
+            assert wait_for(lambda: bool(alive.present), 10.0)
+            assert wait_for(lambda: len(states.items) > n + 50, 5.0)
+        finally:
+            alive.close()
+            states.close()
