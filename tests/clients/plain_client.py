@@ -33,6 +33,16 @@ VALID = {
                       "pos_error_m": 0.0, "orientation_error": 0.0, "steps": 0},
     "PlanEvent": {"stamp_s": 1.0, "found": False, "waypoints": [], "tree_pos_m": [[0, 0, 0]], "tree_parent": [-1]},
     "LogEvent": {"stamp_s": 1.0, "level": "info", "text": "hello"},
+    "StopCommand": {"stamp_s": 1.0, "action": "stop"},
+    "FaultRequest": {"drop_rate": 0.01},
+    "EmulatorStatus": {"stamp_s": 1.0, "dynamixel_replies": 1, "teensy_replies": 1, "dropped": 0, "corrupted": 0,
+                       "servo_last_rx_s": [1.0] * 4, "servo_watchdog_trip_s": [-1.0] * 4, "teensy_last_rx_s": 1.0,
+                       "teensy_watchdog_trip_s": -1.0, "servo_goal_min": [0.0] * 4, "servo_goal_max": [0.0] * 4,
+                       "channel_target_min": [0.0] * 8, "channel_target_max": [0.0] * 8, "position": [0.0] * 12,
+                       "velocity": [0.0] * 12, "hw_error": [0] * 4, "teensy_rx_errors": 0},
+    "StatusRequest": {},
+    "SwapRequest": {"to": "sim"},
+    "SwapReply": {"ok": True, "backend": "sim"},
 }
 MALFORMED = [
     b"\xc1\xc1\xc1",  # never-used msgpack byte

@@ -153,6 +153,7 @@ def test_state_commands_estop_and_sigkill(tmp_path):
 
 
 @pytest.mark.slow
+@pytest.mark.timeout(600)
 def test_ten_thousand_cycles_with_dropped_replies_and_crc_errors(tmp_path):
     faults = ("--drop-rate", "0.01", "--crc-error-rate", "0.01", "--seed", "14")
     with router() as ep, client(ep) as s, emulated_hand(tmp_path, ep, faults) as (emu, hio):
@@ -162,7 +163,7 @@ def test_ten_thousand_cycles_with_dropped_replies_and_crc_errors(tmp_path):
             pub = s.declare_publisher(keys.cmd_joints())
             q0 = np.array(states.last().target)
             k = 0
-            deadline = time.monotonic() + 120.0
+            deadline = time.monotonic() + 400.0  # ~35 s alone; far longer beside the rest of the suite
             while len(states.items) < 10_200 and time.monotonic() < deadline:
                 q = q0.copy()
                 for f in ("A", "B", "C"):

@@ -58,7 +58,8 @@ def test_rg_up_tokens_seen_by_outside_client_and_sigterm_leaves_nothing_behind()
 
 @pytest.mark.slow
 def test_rg_up_stops_everything_when_a_service_dies():
-    # hand_io refuses to start (no hardware bridge yet): the stack must stop, not restart it
+    # hand_io finds no hand on the default ports and gives up after its start timeout (exit
+    # code 3): the stack must stop, not restart it
     up = subprocess.run(python_module("rg_stack", "up", "--only", "hand_io", "--listen", "tcp/127.0.0.1:17447"),
                         capture_output=True, text=True, timeout=60)
     assert up.returncode == 1

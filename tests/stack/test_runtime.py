@@ -31,8 +31,14 @@ def test_plain_client_payloads_decode_and_malformed_never_crash_subscribers(zeno
             node.subscribe(f"rg/t/test/{cls.KIND}", cls, lambda msg, _k, kind=cls.KIND: got[kind].append(msg))
         out = subprocess.run([sys.executable, PLAIN, ep, "publish-all", "rg/t/test"], capture_output=True, text=True, timeout=30)
         assert out.returncode == 0, out.stderr
-        assert wait_for(lambda: all(len(v) == 1 for v in got.values()), 5.0), {k: len(v) for k, v in got.items()}
-        assert node.decode_errors == 7 * len(m.ALL_MESSAGES)
+        assert wait_for(lambda: all(len(v) >= 1 for v in got.values()), 5.0), {k: len(v) for k, v in got.items() if not v}
+        time.sleep(0.2)
+        all_default = {c.KIND for c in m.ALL_MESSAGES if len(c.__struct_defaults__) == len(c.__struct_fields__)}
+        assert all(len(v) == 1 for k, v in got.items() if k not in all_default), {k: len(v) for k, v in got.items()}
+        # a message whose every field has a default accepts any map (extra keys are allowed):
+        # only the others must reject all seven malformed payloads
+        all_default = [c for c in m.ALL_MESSAGES if len(c.__struct_defaults__) == len(c.__struct_fields__)]
+        assert node.decode_errors >= 7 * (len(m.ALL_MESSAGES) - len(all_default))
         assert got["ResetRequest"][0].object == "mug"
         assert got["JointCommand"][0].names == ("A_pivot",)
         # the subscriber still works after the garbage

@@ -285,7 +285,7 @@ class StopCommand(Message, frozen=True):
 
     KIND: ClassVar[str] = "StopCommand"
     stamp_s: Stamp
-    action: Annotated[str, OneOf(("stop", "resume"))] = "stop"
+    action: Annotated[str, OneOf(("stop", "resume"))]
     reason: str = ""
 
 

@@ -64,7 +64,8 @@ BACKEND_PROCESSES = {
     "hardware": ("hand_io", "tracker"),
 }
 """What ``rg swap`` stops and starts; everything else (controller, planner, recorder) stays."""
-EMULATED_HAND_IO_ARGS = ("--latency-timer-ms", "4", "--teensy-timeout-ms", "10", "--fault-after-s", "1.0")
+EMULATED_HAND_IO_ARGS = ("--latency-timer-ms", "4", "--teensy-timeout-ms", "10", "--fault-after-s", "1.0",
+                         "--start-timeout-s", "60")
 """Reply timeouts of the emulated hand (the SDK waits 2 x latency + 2 ms): the emulator is a
 Python process sharing the CPUs with the whole stack, so it answers later than a servo behind a
 USB adapter with a 1 ms timer; a real hand keeps the config's values."""

@@ -18,6 +18,7 @@ from rg_common.runtime import run_service, service_arg_parser
 from .app import SERVICE, run
 from .devices import DeviceError, probe_teensy, scan_dynamixel
 
+EXIT_NO_HAND = 3
 SWITCH_INTERVAL_S = 2e-4
 """The SDK busy-polls the port: switch the GIL often so Zenoh's callbacks are not starved."""
 
@@ -33,6 +34,8 @@ def build_parser() -> argparse.ArgumentParser:
     g.add_argument("--latency-timer-ms", type=int, default=None, help="override the config's dynamixel.latency_timer_ms")
     g.add_argument("--teensy-timeout-ms", type=float, default=None, help="override the config's teensy.reply_timeout_ms")
     g.add_argument("--fault-after-s", type=float, default=None, help="override the config's loop.fault_after_s")
+    g.add_argument("--start-timeout-s", type=float, default=10.0,
+                   help="exit (code 3) when the hand has not answered for this long after start (default: %(default)s s)")
     return p
 
 
@@ -96,7 +99,12 @@ def main(argv: list[str] | None = None) -> int:
     except hw.ConfigError as e:
         print(f"rg-hand-io: {e}", file=sys.stderr)
         return 2
-    return run_service(SERVICE, args, lambda node: run(node, cfg))
+    why: list[str] = []
+    code = run_service(SERVICE, args, lambda node: why.append(run(node, cfg, args.start_timeout_s)))
+    if code == 0 and why and why[0]:
+        print(f"rg-hand-io: {why[0]}", file=sys.stderr)
+        return EXIT_NO_HAND
+    return code
 
 
 if __name__ == "__main__":

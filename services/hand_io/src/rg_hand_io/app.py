@@ -57,7 +57,8 @@ class Stats:
 
 class HandIo:
     def __init__(self, node: ServiceNode, cfg: HardwareConfig, bus: MotorBus | None = None, board: RollerBoard | None = None,
-                 clock: Callable[[], float] = time.monotonic, wall: Callable[[], float] = time.time):
+                 clock: Callable[[], float] = time.monotonic, wall: Callable[[], float] = time.time,
+                 start_timeout_s: float = 10.0):
         self.node = node
         self.cfg = cfg
         self.bus = bus if bus is not None else DynamixelBus(cfg)
@@ -65,6 +66,10 @@ class HandIo:
         self.clock = clock
         self.wall = wall
         self.follower = CommandFollower(cfg)
+        self.start_timeout_s = start_timeout_s
+        """Give up (exit code 3) when the hand has never answered for this long."""
+        self.ever_connected = False
+        self.gave_up = ""
         self.lock = threading.Lock()
         self.stats = Stats()
         self.policy = RebootPolicy(cfg.dynamixel.reboot_on_error, cfg.dynamixel.reboot_window_s, {})
@@ -209,14 +214,20 @@ class HandIo:
         period = 1.0 / self.cfg.loop.rate_hz
         connected = False
         next_stats = self.clock() + STATS_LOG_INTERVAL_S
+        started = self.clock()
         try:
             while not self.node.stopping:
                 if not connected:
                     try:
                         self.connect()
                         connected = True
+                        self.ever_connected = True
                         self._last_good = self.clock()
                     except DeviceError as e:
+                        if not self.ever_connected and self.clock() - started > self.start_timeout_s:
+                            self.gave_up = f"no hand after {self.start_timeout_s:.0f} s: {e}"
+                            self.node.log_event("error", self.gave_up)
+                            return
                         self._set_healthy(False, str(e))
                         if self.stats.cycles == 0 and not self.fault_reason:
                             self.node.log_event("error", f"cannot start: {e}")
@@ -256,6 +267,11 @@ class HandIo:
             log.info("final stats: %s", self.stats.line())
 
 
-def run(node: ServiceNode, cfg: HardwareConfig) -> None:
-    """The service body: liveliness comes and goes with the hand's health (not at start)."""
-    HandIo(node, cfg).run()
+def run(node: ServiceNode, cfg: HardwareConfig, start_timeout_s: float = 10.0) -> str:
+    """The service body: liveliness comes and goes with the hand's health (not at start).
+    Returns why it gave up ("" when it was stopped)."""
+    app = HandIo(node, cfg, start_timeout_s=start_timeout_s)
+    app.run()
+    if app.gave_up:
+        node.stop_event.set()
+    return app.gave_up
