@@ -121,3 +121,18 @@ def test_emulated_stack_manipulates_and_swaps():
         assert up.poll() is None
     finally:
         stop(up, timeout_s=15.0)
+
+
+def test_emulated_and_hardware_plans():
+    from rg_stack.launcher import BACKEND_PROCESSES, HardwarePorts, backend_args, plan_stack
+
+    extra = backend_args("emulated", "/tmp/run")
+    plan = plan_stack(backend="emulated", extra_args=extra, python="py")
+    assert plan.names == ["router", "hand_emulator", "hand_io", "controller", "planner"]
+    emu, hio = plan.processes[1].argv, plan.processes[2].argv
+    assert emu[emu.index("--dynamixel-link") + 1] == hio[hio.index("--dynamixel-port") + 1] == "/tmp/run/dynamixel"
+    assert emu[emu.index("--teensy-link") + 1] == hio[hio.index("--teensy-port") + 1] == "/tmp/run/teensy"
+    hw_args = backend_args("hardware", "/tmp/run", HardwarePorts("/dev/ttyUSB3", "/dev/ttyACM1", "hand.toml"))
+    assert hw_args == {"hand_io": ["--dynamixel-port", "/dev/ttyUSB3", "--teensy-port", "/dev/ttyACM1", "--hw-config", "hand.toml"]}
+    # a swap never touches the controller or the planner
+    assert all({"controller", "planner"}.isdisjoint(v) for v in BACKEND_PROCESSES.values())
