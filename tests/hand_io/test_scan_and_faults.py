@@ -61,3 +61,35 @@ def test_overload_reboot_and_teensy_unplug(tmp_path):
         finally:
             alive.close()
             states.close()
+
+
+@pytest.mark.slow
+def test_a_stalled_hand_io_trips_the_watchdogs_and_recovers(tmp_path):
+    import os
+    import signal
+
+    import numpy as np
+
+    from rg_common import hand
+    from tests.hand_io.test_service import command
+
+    with router() as ep, client(ep) as s, emulated_hand(tmp_path, ep) as (emu, hio):
+        states = States(s)
+        try:
+            assert wait_for(lambda: len(states.items) > 100, 40.0)
+            os.killpg(hio.pid, signal.SIGSTOP)
+            time.sleep(0.3)  # longer than the 80 ms Bus Watchdog and the board's 100 ms
+            os.killpg(hio.pid, signal.SIGCONT)
+            st = status(s)
+            assert all(t > 0 for t in st.servo_watchdog_trip_s) and st.teensy_watchdog_trip_s > 0
+            pub = s.declare_publisher(keys.cmd_joints())
+            q = np.array(states.last().target)
+            j = hand.JOINT_INDEX["B_base"]
+            q[j] = 0.1
+            for _ in range(50):
+                command(pub, q)
+                time.sleep(0.01)
+            assert wait_for(lambda: abs(states.last().target[j] - 0.1) < 2e-3, 3.0), states.last().target[j]
+            assert any("Bus Watchdog had tripped" in m.text for m in states.logs)
+        finally:
+            states.close()

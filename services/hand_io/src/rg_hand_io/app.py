@@ -50,6 +50,7 @@ class Stats:
     goal_writes: int = 0
     faults: int = 0
     reboots: int = 0
+    watchdog_rearms: int = 0
 
     def line(self) -> str:
         return ", ".join(f"{k} {v}" for k, v in self.__dict__.items())
@@ -172,6 +173,8 @@ class HandIo:
         if readings is None or board_state is None:
             return False
         self._last_good = now
+        if self._last_goals is not None and decision.commanding:
+            self._check_goals_taken(readings)
         jv = assemble(self.cfg, readings, board_state)
         with self.lock:
             self.measured = jv.position
@@ -182,6 +185,18 @@ class HandIo:
                                  effort=tuple(jv.effort.tolist()), target=tuple(jv.target.tolist())))
         self.stats.published += 1
         return True
+
+    def _check_goals_taken(self, readings) -> None:
+        """A servo whose Goal Position is not what was written last refuses goals: its Bus
+        Watchdog tripped (hand_io was silent longer than bus_watchdog_ms, e.g. a stalled
+        machine). Re-arm it and write the goals again."""
+        for joint, r in readings.items():
+            if r.goal_ticks != self._last_goals[joint] and self.bus.rearm_watchdog(joint):
+                self.stats.watchdog_rearms += 1
+                self.node.log_event("warning", f"{joint}: Bus Watchdog had tripped (no packet for "
+                                               f"{self.cfg.dynamixel.bus_watchdog_ms} ms): re-armed")
+                self._last_goals = None
+                return
 
     def check_hw_errors(self, now: float) -> None:
         errors = self.bus.read_hw_errors()

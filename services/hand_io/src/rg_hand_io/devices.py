@@ -38,6 +38,7 @@ class MotorBus(Protocol):
     def read(self) -> dict[str, ServoReading] | None: ...
     def read_hw_errors(self) -> dict[str, int] | None: ...
     def reboot(self, joint: str) -> None: ...
+    def rearm_watchdog(self, joint: str) -> bool: ...
     def hold(self, joint: str) -> None: ...
     def torque_off(self) -> None: ...
     def close(self) -> None: ...
@@ -234,6 +235,15 @@ class DynamixelBus:
             time.sleep(0.02)
         else:
             raise DeviceError(f"{joint} did not come back after a reboot")
+
+    def rearm_watchdog(self, joint: str) -> bool:
+        """True when the servo's Bus Watchdog had tripped (it then refuses goals) and is re-armed."""
+        value, result, error = self.ph.read1ByteTxRx(self.port, self.ids[joint], Reg.BUS_WATCHDOG)
+        if result != sdk.COMM_SUCCESS or value != 0xFF:
+            return False
+        self._retry(self._w1, joint, Reg.BUS_WATCHDOG, 0)
+        self._retry(self._w1, joint, Reg.BUS_WATCHDOG, self.d.bus_watchdog_ms // hw.WATCHDOG_UNIT_MS)
+        return True
 
     def hold(self, joint: str) -> None:
         """After a reboot: goal := present, torque on, watchdog armed."""
