@@ -31,7 +31,7 @@ ALLOWED_RG = {
     "rg_lab": {"rg_common", *SERVICES},
     "rg_stack": {"rg_common", "rg_lab"},
 }
-CORES = ("rg_controller.core", "rg_planner.core")
+CORES = ("rg_controller.core", "rg_planner.core", "rg_tracker.core")
 CORE_FORBIDDEN_MODULES = {"zenoh", "mujoco", "torch", "random", "datetime", "rerun"}
 SEEDED_RNG = {"default_rng", "SeedSequence", "Generator", "PCG64"}
 """np.random names a pure core may use: generators built from a seed it was given."""

@@ -21,6 +21,9 @@ POS12 = tuple(0.01 * i for i in range(12))
 VEL12 = tuple(-0.5 * i for i in range(12))
 POINTS = np.array([[0.001 * i, -0.001 * i, 0.0005 * i] for i in range(64)])
 
+BINARY_KINDS = frozenset({"CameraImage"})
+"""Messages with a bytes field (MessagePack bin; base64 text in JSON)."""
+
 EXAMPLES: dict[str, tuple[m.Message, dict]] = {
     "RollerState": (
         m.RollerState(1700000000.5, POS12, VEL12),
@@ -77,4 +80,19 @@ EXAMPLES: dict[str, tuple[m.Message, dict]] = {
         m.LogEvent(1700000004.0, "warning", "holding: state is 0.3 s old"),
         {"schema": 1, "stamp_s": 1700000004.0, "level": "warning", "text": "holding: state is 0.3 s old"},
     ),
+    "CameraImage": (
+        m.CameraImage(1700000005.0, 12, 848, 480, 617.5, 617.5, 423.5, 239.5, b"\xff\xd8\xff\xd9"),
+        {"schema": 1, "stamp_s": 1700000005.0, "frame": 12, "width": 848, "height": 480, "fx": 617.5, "fy": 617.5, "cx": 423.5,
+         "cy": 239.5, "data": b"\xff\xd8\xff\xd9", "encoding": "jpeg", "dist": [0.0, 0.0, 0.0, 0.0, 0.0], "camera": "camera"},
+    ),
+    "ImuSample": (
+        m.ImuSample(1700000006.0, (0.01, -0.02, 0.5), 3, (H, 0.0, 0.0, H)),
+        {"schema": 1, "stamp_s": 1700000006.0, "gyro_rad_s": [0.01, -0.02, 0.5], "seq": 3, "quat_wxyz": [H, 0.0, 0.0, H]},
+    ),
 }
+
+OBJECT_POSE_WITH_QUALITY = (
+    m.ObjectPose(1700000001.0, POSE, "tracker/tags-imu", m.PoseQuality(0.0005, 0.004, True, 0.4, 2)),
+    {"schema": 1, "stamp_s": 1700000001.0, "pose": POSE_MAP, "source": "tracker/tags-imu",
+     "quality": {"pos_sigma_m": 0.0005, "rot_sigma_rad": 0.004, "stale": True, "tag_age_s": 0.4, "tags": 2}},
+)

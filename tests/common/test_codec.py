@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import base64
 import json
 import math
 from pathlib import Path
@@ -14,7 +15,7 @@ from rg_common import codec
 from rg_common import messages as m
 from rg_common.errors import MessageError
 from rg_common.hand import JOINT_NAMES
-from tests.common.examples import EXAMPLES, IDENT_MAP, POSE_MAP
+from tests.common.examples import BINARY_KINDS, EXAMPLES, IDENT_MAP, POSE_MAP
 
 GOLDEN = Path(__file__).resolve().parent.parent / "golden"
 CLASSES = {cls.KIND: cls for cls in m.ALL_MESSAGES}
@@ -39,6 +40,8 @@ def test_plain_client_maps_decode(kind):
     msg, wire_map = EXAMPLES[kind]
     plain = {k: v for k, v in wire_map.items() if k != "schema"}
     assert codec.decode(CLASSES[kind], msgpack.packb(plain)) == msg
+    if kind in BINARY_KINDS:  # bytes travel in JSON as base64 (msgspec's rule)
+        plain = {k: base64.b64encode(v).decode() if isinstance(v, bytes) else v for k, v in plain.items()}
     assert codec.decode(CLASSES[kind], json.dumps(plain).encode()) == msg
 
 

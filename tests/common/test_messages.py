@@ -3,6 +3,7 @@ subclasses with extra fields, and the JSON and MessagePack encodings saying the 
 
 from __future__ import annotations
 
+import base64
 import json
 import math
 
@@ -106,7 +107,9 @@ def test_non_string_map_keys_are_malformed():
 @pytest.mark.parametrize("kind", sorted(EXAMPLES))
 def test_json_and_msgpack_say_the_same(kind):
     msg, wire_map = EXAMPLES[kind]
-    assert json.loads(codec.encode_json(msg)) == wire_map == msgpack.unpackb(codec.encode(msg))
+    json_map = {k: base64.b64encode(v).decode() if isinstance(v, bytes) else v for k, v in wire_map.items()}
+    assert json.loads(codec.encode_json(msg)) == json_map
+    assert wire_map == msgpack.unpackb(codec.encode(msg))
     assert msg.to_wire() == wire_map
     assert CLASSES[kind].from_wire(wire_map) == msg
 
@@ -157,3 +160,20 @@ def test_messages_are_frozen():
     msg, _ = EXAMPLES["RollerState"]
     with pytest.raises(AttributeError):
         msg.stamp_s = 2.0  # type: ignore[misc]
+
+
+def test_object_pose_quality_is_optional_and_checked():
+    from tests.common.examples import OBJECT_POSE_WITH_QUALITY
+    msg, wire = OBJECT_POSE_WITH_QUALITY
+    assert msgpack.unpackb(codec.encode(msg)) == wire
+    assert codec.decode(m.ObjectPose, codec.encode(msg)) == msg and msg.stale
+    old, _ = EXAMPLES["ObjectPose"]
+    assert codec.decode(m.ObjectPose, codec.encode(old)).quality is None and not old.stale
+    bad = dict(wire, quality=dict(wire["quality"], pos_sigma_m=float("nan")))
+    with pytest.raises(MessageError, match="quality.pos_sigma_m"):
+        codec.decode(m.ObjectPose, msgpack.packb(bad))
+
+
+def test_imu_sample_rejects_non_finite_gyro():
+    with pytest.raises(MessageError, match=r"gyro_rad_s\[1\]"):
+        codec.decode(m.ImuSample, msgpack.packb({"stamp_s": 1.0, "gyro_rad_s": [0.0, float("nan"), 0.0]}))

@@ -66,6 +66,16 @@ def state_object_pose_truth(hand: str = DEFAULT_HAND) -> str:
     return f"{root(hand)}/state/sim/object_pose_truth"
 
 
+def state_camera_image(hand: str = DEFAULT_HAND) -> str:
+    """Camera frames for the tracker (JPEG + intrinsics), from the real camera or the sim."""
+    return f"{root(hand)}/state/camera/image"
+
+
+def state_imu(hand: str = DEFAULT_HAND) -> str:
+    """The object's IMU samples (gyro, device orientation), from the device bridge or the sim."""
+    return f"{root(hand)}/state/imu"
+
+
 def event_manipulate(hand: str = DEFAULT_HAND) -> str:
     """Controller progress events (one per waypoint, termination)."""
     return f"{root(hand)}/event/controller/progress"
@@ -93,6 +103,8 @@ def table(hand: str = DEFAULT_HAND) -> list[tuple[str, str]]:
         (state_rollers(hand), "put >= 100 Hz: RollerState, hand_io or sim -> all"),
         (state_object_pose(hand), "put >= 30 Hz: ObjectPose (fused), tracker (or sim without tracker) -> all"),
         (state_object_pose_truth(hand), "put: ObjectPose, simulator ground truth"),
+        (state_camera_image(hand), "put 30 Hz: CameraImage (JPEG + intrinsics), camera or sim -> tracker"),
+        (state_imu(hand), "put 100 Hz: ImuSample (gyro, orientation), IMU bridge or sim -> tracker"),
         (srv_plan(hand), "queryable: PlanRequest -> PlanReply (planner)"),
         (srv_manipulate(hand), "queryable: ManipulateRequest -> ManipulateReply (controller)"),
         (srv_sim_reset(hand), "queryable: ResetRequest -> ResetReply (sim)"),

@@ -30,6 +30,8 @@ from .wire import (
     OneOf,
     Range,
     check_length,
+    check_number,
+    check_vector,
     pose_from_wire,
     short,
 )
@@ -39,6 +41,7 @@ __all__ = [
     "PLAN_MAX_ITERATIONS_MAX", "TIMEOUT_MAX_S", "POINT_ABS_MAX_M", "Message", "pose_from_wire",
     "RollerState", "JointCommand", "ObjectPose", "PlanRequest", "PlanReply", "ManipulateRequest", "ManipulateReply",
     "ResetRequest", "ResetReply", "ErrorReply", "ProgressEvent", "PlanEvent", "LogEvent", "ALL_MESSAGES",
+    "PoseQuality", "CameraImage", "ImuSample", "IMAGE_MAX_BYTES", "IMAGE_MAX_SIDE_PX", "GYRO_MAX_RAD_S",
 ]
 
 PLAN_POINTS_MIN = 64
@@ -129,11 +132,44 @@ class JointCommand(Message, frozen=True):
         return JointCommand(stamp_s, hand.JOINT_NAMES, tuple(float(x) for x in position))
 
 
+class PoseQuality(msgspec.Struct, frozen=True):
+    """How much to trust a fused pose (``ObjectPose.quality``, optional; the tracker sets it).
+
+    ``stale``: no tag has been seen for longer than the tracker's stated time; the orientation
+    then continues from the IMU but the position is old, and the controller holds."""
+
+    pos_sigma_m: float
+    """1-sigma position uncertainty (largest axis)."""
+    rot_sigma_rad: float
+    """1-sigma orientation uncertainty (largest axis)."""
+    stale: bool = False
+    tag_age_s: float = 0.0
+    """Time since the last tag measurement."""
+    tags: int = 0
+    """Tags used in the last measurement."""
+
+    def check(self, where: str) -> None:
+        for name in ("pos_sigma_m", "rot_sigma_rad", "tag_age_s"):
+            check_number(getattr(self, name), f"{where}.{name}", 0.0)
+        if not 0 <= self.tags <= 1000:
+            raise MessageError(f"{where}.tags: {self.tags} outside [0, 1000]", "out_of_range")
+
+
 class ObjectPose(Message, frozen=True):
     KIND: ClassVar[str] = "ObjectPose"
     stamp_s: Stamp
     pose: Pose
     source: str = "unknown"
+    quality: PoseQuality | None = None
+    """Optional (absent in older payloads and from sources that do not know it)."""
+
+    @property
+    def stale(self) -> bool:
+        return self.quality is not None and self.quality.stale
+
+    def _check(self) -> None:
+        if self.quality is not None:
+            self.quality.check("ObjectPose.quality")
 
 
 class PlanRequest(Message, frozen=True):
@@ -241,6 +277,63 @@ class ErrorReply(Message, frozen=True):
         return ErrorReply(exc.code, exc.detail)
 
 
+# ------------------------------------------------------------------ raw sensor streams (tracker issue)
+IMAGE_MAX_BYTES = 8 * 1024 * 1024
+IMAGE_MAX_SIDE_PX = 8192
+GYRO_MAX_RAD_S = 100.0
+
+
+class CameraImage(Message, frozen=True):
+    """One camera frame (``state/camera/image``): the encoded image and the intrinsics it was
+    taken with. ``stamp_s`` is the exposure time (mid-exposure), not the publication time."""
+
+    KIND: ClassVar[str] = "CameraImage"
+    stamp_s: Stamp
+    frame: Count
+    width: Annotated[int, Range(1, IMAGE_MAX_SIDE_PX)]
+    height: Annotated[int, Range(1, IMAGE_MAX_SIDE_PX)]
+    fx: Annotated[float, Range(1e-3)]
+    fy: Annotated[float, Range(1e-3)]
+    cx: float
+    cy: float
+    data: bytes
+    encoding: Annotated[str, OneOf(("jpeg", "png"))] = "jpeg"
+    dist: Vector = (0.0, 0.0, 0.0, 0.0, 0.0)
+    """OpenCV distortion coefficients (k1, k2, p1, p2, k3)."""
+    camera: str = "camera"
+
+    def _check(self) -> None:
+        if not 0 < len(self.data) <= IMAGE_MAX_BYTES:
+            raise MessageError(f"CameraImage.data: {len(self.data)} bytes, expected 1..{IMAGE_MAX_BYTES}", "bad_shape")
+        if len(self.dist) not in (4, 5, 8):
+            raise MessageError(f"CameraImage.dist: {len(self.dist)} coefficients, expected 4, 5 or 8", "bad_shape")
+
+
+class ImuSample(Message, frozen=True):
+    """One IMU sample (``state/imu``): the gyro (IMU frame, rad/s, the average rate over the
+    interval ending at ``stamp_s``) and, optionally, the device's own orientation estimate in its
+    own world frame (heading drifts). ``stamp_s`` is the measurement time."""
+
+    KIND: ClassVar[str] = "ImuSample"
+    stamp_s: Stamp
+    gyro_rad_s: tuple[float, float, float]
+    seq: Count = 0
+    quat_wxyz: tuple[float, float, float, float] | None = None
+    accel_m_s2: tuple[float, float, float] | None = None
+
+    def _check(self) -> None:
+        for i, w in enumerate(self.gyro_rad_s):
+            check_number(w, f"ImuSample.gyro_rad_s[{i}]", -GYRO_MAX_RAD_S, GYRO_MAX_RAD_S)
+        if self.quat_wxyz is not None:
+            q = self.quat_wxyz
+            check_vector(q, "ImuSample.quat_wxyz")
+            n = sum(x * x for x in q) ** 0.5
+            if abs(n - 1.0) > 1e-3:
+                raise MessageError(f"ImuSample.quat_wxyz: norm {n:.6g}, expected a unit quaternion", "bad_quaternion")
+        if self.accel_m_s2 is not None:
+            check_vector(self.accel_m_s2, "ImuSample.accel_m_s2")
+
+
 # ------------------------------------------------------------------ project events
 class ProgressEvent(Message, frozen=True):
     """Controller progress: one per waypoint reached or passed, and one at termination."""
@@ -281,5 +374,5 @@ class LogEvent(Message, frozen=True):
 
 ALL_MESSAGES: tuple[type[Message], ...] = (
     RollerState, JointCommand, ObjectPose, PlanRequest, PlanReply, ManipulateRequest, ManipulateReply,
-    ResetRequest, ResetReply, ErrorReply, ProgressEvent, PlanEvent, LogEvent,
+    ResetRequest, ResetReply, ErrorReply, ProgressEvent, PlanEvent, LogEvent, CameraImage, ImuSample,
 )

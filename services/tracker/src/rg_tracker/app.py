@@ -15,7 +15,7 @@ from rg_common import keys
 from rg_common.messages import ObjectPose
 from rg_common.runtime import ServiceNode
 
-from .core import NoiseModel, perturb
+from .core.noise import NoiseModel, perturb
 
 log = logging.getLogger("rg.tracker")
 SOURCES = ("sim-truth", "tags-imu")
