@@ -101,6 +101,7 @@ class TagRenderer:
         R = quat_to_matrix(setup.camera_pose.quat)
         self._R, self._p = R, setup.camera_pose.position
         self._K = setup.intrinsics
+        self._noise: np.ndarray | None = None
 
     # ------------------------------------------------------------ geometry helpers
     def _cam(self, pts: np.ndarray) -> np.ndarray:
@@ -213,8 +214,12 @@ class TagRenderer:
         img = self.render_clean(scene)
         if self.cfg.blur_sigma_px > 0:
             img = cv2.GaussianBlur(img, (0, 0), self.cfg.blur_sigma_px)
-        if self.cfg.noise_sigma > 0:
-            img = img + rng.normal(0.0, self.cfg.noise_sigma, size=img.shape[:2])[..., None].astype(np.float32)
+        if self.cfg.noise_sigma > 0:  # a random window of a noise field drawn once (drawing 400k normals per frame costs 10 ms)
+            h, w = img.shape[:2]
+            if self._noise is None:
+                self._noise = rng.normal(0.0, self.cfg.noise_sigma, size=(2 * h, 2 * w)).astype(np.float32)
+            y, x = rng.integers(0, h), rng.integers(0, w)
+            img = img + self._noise[y:y + h, x:x + w, None]
         return np.clip(img + 0.5, 0, 255).astype(np.uint8)
 
     def jpeg(self, scene: Scene, rng: np.random.Generator) -> bytes:
