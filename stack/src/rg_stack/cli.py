@@ -24,7 +24,7 @@ from rg_lab import cli as lab_cli
 from rg_lab.eval import evaluate
 
 from . import clients, demo
-from .launcher import BACKEND_SERVICES, SERVICE_MODULES, Stack, plan_stack
+from .launcher import BACKEND_SERVICES, SERVICE_MODULES, TRACKING_MODES, Stack, plan_stack
 
 log = logging.getLogger("rg")
 
@@ -36,7 +36,8 @@ def _csv(value: str) -> list[str]:
 def cmd_up(args: argparse.Namespace) -> int:
     configure_logging("rg-up", args.log_level)
     try:
-        plan = plan_stack(hand=args.hand, backend=args.backend, only=args.only, record=args.record, endpoint=args.listen)
+        plan = plan_stack(hand=args.hand, backend=args.backend, only=args.only, record=args.record, endpoint=args.listen,
+                          tracking=args.tracking)
     except ValueError as e:
         print(f"rg up: {e}", file=sys.stderr)
         return 2
@@ -79,6 +80,9 @@ def build_parser() -> argparse.ArgumentParser:
     up.add_argument("--only", type=_csv, default=None, metavar="NAME,...",
                     help=f"start only these services (plus the router); known: {', '.join(sorted(SERVICE_MODULES))}")
     up.add_argument("--record", default=None, metavar="FILE.rrd", help="also run the recorder, writing this Rerun file")
+    up.add_argument("--tracking", choices=TRACKING_MODES, default="truth",
+                    help="truth: the sim publishes the true object pose; tags-imu: the sim publishes camera images and IMU "
+                         "samples instead and the tracker fuses them into state/object_pose (default: %(default)s)")
     up.add_argument("--listen", default=DEFAULT_ROUTER_ENDPOINT, metavar="ENDPOINT", help="router endpoint (default: %(default)s)")
     up.add_argument("--alive-timeout", type=float, default=60.0, metavar="S", help="seconds to wait for every service's token")
     up.add_argument("--log-level", default="INFO")

@@ -52,6 +52,10 @@ BACKEND_SERVICES = {
     "sim": ("sim", "controller", "planner"),
     "hardware": ("hand_io", "tracker", "controller", "planner"),
 }
+TRACKING_MODES = ("truth", "tags-imu")
+"""``truth``: the sim publishes the true object pose; ``tags-imu``: it publishes camera images and
+IMU samples instead and the tracker fuses them into ``state/object_pose``."""
+TRACKING_ARGS = {"sim": ("--tracking", "tags-imu"), "tracker": ("--source", "tags-imu")}
 
 
 @dataclass
@@ -73,10 +77,13 @@ def plan_stack(
     endpoint: str = "tcp/127.0.0.1:7447",
     extra_args: dict[str, Sequence[str]] | None = None,
     python: str = sys.executable,
+    tracking: str = "truth",
 ) -> StackPlan:
     """Which processes ``rg up`` starts, with their command lines (pure)."""
     if backend not in BACKEND_SERVICES:
         raise ValueError(f"unknown backend {backend!r}; use one of {sorted(BACKEND_SERVICES)}")
+    if tracking not in TRACKING_MODES:
+        raise ValueError(f"unknown tracking {tracking!r}; use one of {TRACKING_MODES}")
     if only:
         unknown = [n for n in only if n not in SERVICE_MODULES]
         if unknown:
@@ -84,6 +91,8 @@ def plan_stack(
         services = list(dict.fromkeys(only))
     else:
         services = list(BACKEND_SERVICES[backend])
+        if tracking == "tags-imu" and "tracker" not in services:
+            services.insert(1, "tracker")
         if record is not None:
             services.append(RECORDER)
     extra_args = extra_args or {}
@@ -95,6 +104,8 @@ def plan_stack(
         argv = [python, "-m", SERVICE_MODULES[name], "--hand", hand, "--connect", endpoint]
         if name == RECORDER and record is not None:
             argv += ["--out", record]
+        if tracking == "tags-imu":
+            argv += list(TRACKING_ARGS.get(name, ()))
         argv += list(extra_args.get(name, ()))
         plan.processes.append(ProcessSpec(name, tuple(argv)))
     return plan

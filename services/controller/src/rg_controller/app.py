@@ -162,6 +162,8 @@ class ControllerApp:
         pose = self.pose.fresh(self.cfg.pose_deadline_s)
         if pose is None:
             raise _Holding(f"object pose older than {self.cfg.pose_deadline_s} s")
+        if pose.stale:
+            raise _Holding(f"object pose flagged stale by {pose.source} (no tag seen for {pose.quality.tag_age_s:.2f} s)")
         return state, pose
 
     # ------------------------------------------------------------------ service

@@ -7,7 +7,7 @@ import argparse
 from rg_common.objects import OBJECT_NAMES
 from rg_common.runtime import run_service, service_arg_parser
 
-from .app import SERVICE, SimServiceConfig, run
+from .app import SERVICE, TRACKING_MODES, SimServiceConfig, run
 from .mjcf import DEFAULT_TIMESTEP_S
 
 
@@ -22,6 +22,10 @@ def build_parser() -> argparse.ArgumentParser:
     g.add_argument("--seed", type=int, default=0, help="seed of the initial reset (default: %(default)s)")
     g.add_argument("--publish-object-pose", action=argparse.BooleanOptionalAction, default=True,
                    help="also publish the true pose on state/object_pose, for running without a tracker (default: on)")
+    g.add_argument("--tracking", choices=TRACKING_MODES, default="truth",
+                   help="truth: the true pose on state/object_pose; tags-imu: publish camera images (state/camera/image) "
+                        "and IMU samples (state/imu) for the tracker instead (default: %(default)s)")
+    g.add_argument("--camera-rate-hz", type=float, default=30.0, help="simulated camera frame rate (default: %(default)s)")
     return p
 
 
@@ -29,7 +33,8 @@ def main(argv: list[str] | None = None) -> int:
     args = build_parser().parse_args(argv)
     try:
         cfg = SimServiceConfig(object_name=args.object, rate_factor=args.rate_factor, state_rate_hz=args.state_rate_hz,
-                               publish_object_pose=args.publish_object_pose, timestep_s=args.timestep, seed=args.seed)
+                               publish_object_pose=args.publish_object_pose, timestep_s=args.timestep, seed=args.seed,
+                               tracking=args.tracking, camera_rate_hz=args.camera_rate_hz)
     except ValueError as e:
         build_parser().error(str(e))
     return run_service(SERVICE, args, lambda node: run(node, cfg))

@@ -15,7 +15,9 @@ time the reset took (times ``rate_factor``), so stamps track the wall clock in r
 from __future__ import annotations
 
 import collections
+import heapq
 import logging
+import queue
 import math
 import threading
 import time
@@ -27,9 +29,13 @@ import numpy as np
 from rg_common import hand, keys
 from rg_common.errors import MessageError
 from rg_common.geometry import Pose
-from rg_common.messages import JointCommand, ObjectPose, ResetReply, ResetRequest, RollerState
+from rg_common.camera import load_setup
+from rg_common.messages import CameraImage, ImuSample, JointCommand, ObjectPose, ResetReply, ResetRequest, RollerState
+from rg_common.tags import object_tags
 from rg_common.runtime import ServiceNode
 
+from .camera import RenderConfig, Scene, TagRenderer, scene_of
+from .imu import ImuConfig, SimImu
 from .mjcf import DEFAULT_TIMESTEP_S
 from .sim import GraspConfig, HandSim
 
@@ -43,6 +49,7 @@ RESET_POSE_MARGIN_M = 0.03
 MAX_LAG_S = 0.25
 """When the sim falls this far behind the wall clock it stops trying to catch up."""
 COMMAND_QUEUE_MAX = 1024
+TRACKING_MODES = ("truth", "tags-imu")
 
 
 @dataclass(frozen=True)
@@ -54,8 +61,18 @@ class SimServiceConfig:
     publish_object_pose: bool = True
     timestep_s: float = DEFAULT_TIMESTEP_S
     seed: int = 0
+    tracking: str = "truth"
+    """"truth": publish the true pose on state/object_pose (unless publish_object_pose is off);
+    "tags-imu": publish camera images and IMU samples for the tracker instead (never the pose)."""
+    camera_rate_hz: float = 30.0
+    camera_latency_s: float = 0.045
+    """Exposure to publication (the render time counts towards it)."""
+    imu: ImuConfig = ImuConfig()
+    render: RenderConfig = RenderConfig()
 
     def __post_init__(self):
+        if self.tracking not in TRACKING_MODES:
+            raise ValueError(f"tracking must be one of {TRACKING_MODES}")
         if not (self.rate_factor >= 0 and math.isfinite(self.rate_factor)):
             raise ValueError("rate_factor must be finite and >= 0 (0: as fast as possible)")
         if not self.state_rate_hz > 0:
@@ -76,6 +93,7 @@ class SimService:
         self._commands: collections.deque[JointCommand] = collections.deque(maxlen=COMMAND_QUEUE_MAX)
         self.chunk_steps = max(1, int(round(1.0 / (cfg.state_rate_hz * cfg.timestep_s))))
         self.commands_applied = 0
+        self.resets = 0
         self.last_reset = self.sim.reset(cfg.object_name, Pose.identity(), cfg.seed)
         if not self.last_reset.ok:
             log.warning("initial grasp of %s failed: %s", cfg.object_name, self.last_reset.reason)
@@ -109,6 +127,7 @@ class SimService:
             res = self.sim.reset(req.object, req.pose, req.seed, GraspConfig())
             self._commands.clear()
             self.last_reset = res
+            self.resets += 1
             elapsed = self._mono() - t0
             self.clock_s += elapsed * self.cfg.rate_factor if self.cfg.rate_factor > 0 else res_duration(GraspConfig())
         log.info("reset %s at %s: ok=%s %s", req.object, list(np.round(req.pose.pos_m, 4)), res.ok, res.reason)
@@ -137,24 +156,102 @@ def res_duration(cfg: GraspConfig) -> float:
     return cfg.pin_time_s + cfg.settle_time_s
 
 
+class SensorPublisher:
+    """The simulated camera and IMU (``--tracking tags-imu``): samples taken by the sim loop at
+    their stamps, published after their latency; frames rendered and encoded on a worker
+    thread (one frame in flight; a frame due while the worker is busy is skipped, as a camera
+    drops frames)."""
+
+    def __init__(self, node: ServiceNode, svc: SimService, cfg: SimServiceConfig):
+        self.node, self.svc, self.cfg = node, svc, cfg
+        self.rng = np.random.default_rng([cfg.seed, 15])
+        self.setup = load_setup()
+        self._renderers: dict[str, TagRenderer] = {}
+        self._imus: dict[str, SimImu] = {}
+        self.pub_image = node.publisher(keys.state_camera_image(node.hand))
+        self.pub_imu = node.publisher(keys.state_imu(node.hand), express=True)
+        self._imu_due: list[tuple[float, int, ImuSample]] = []
+        self._seq = 0
+        self._frame = 0
+        self._next_exposure = -math.inf
+        self._jobs: queue.Queue = queue.Queue(maxsize=1)
+        self.frames_published = 0
+        self.frames_skipped = 0
+        self._resets_seen = svc.resets
+        node.spawn(self._render_worker, "camera")
+
+    def _imu(self) -> SimImu:
+        name = self.svc.sim.object_name
+        if self.svc.resets != self._resets_seen:  # the object was placed anew: no rate across the jump
+            self._resets_seen = self.svc.resets
+            for imu in self._imus.values():
+                imu.restart()
+        if name not in self._imus:  # one IMU per object (it is embedded in it)
+            self._imus[name] = SimImu(self.cfg.imu, object_tags(name).imu_pose.quat, self.rng)
+        return self._imus[name]
+
+    def after_chunk(self, stamp: float, scene: Scene) -> None:
+        imu = self._imu()
+        if imu.due(stamp):
+            r = imu.sample(stamp, scene.object_pose.quat)
+            if r is not None:
+                msg = ImuSample(r.stamp_s, tuple(float(x) for x in r.gyro_rad_s), self._seq, tuple(float(x) for x in r.quat_wxyz))
+                heapq.heappush(self._imu_due, (r.arrival_s, self._seq, msg))
+                self._seq += 1
+        while self._imu_due and self._imu_due[0][0] <= stamp:
+            self.pub_imu.put(heapq.heappop(self._imu_due)[2])
+        if stamp >= self._next_exposure:
+            period = 1.0 / self.cfg.camera_rate_hz
+            self._next_exposure = max(self._next_exposure + period, stamp + 0.5 * period)
+            try:
+                self._jobs.put_nowait((stamp, self.svc.sim.object_name, scene, time.monotonic()))
+            except queue.Full:
+                self.frames_skipped += 1
+
+    def _render_worker(self) -> None:
+        k = self.setup.intrinsics
+        while not self.node.stopping:
+            try:
+                stamp, obj, scene, t_taken = self._jobs.get(timeout=0.1)
+            except queue.Empty:
+                continue
+            if obj not in self._renderers:
+                self._renderers[obj] = TagRenderer(obj, self.setup, self.cfg.render)
+            data = self._renderers[obj].jpeg(scene, self.rng)
+            rate = self.cfg.rate_factor or 1.0
+            wait = self.cfg.camera_latency_s / rate - (time.monotonic() - t_taken)
+            if wait > 0 and self.node.wait(wait):
+                return
+            self.pub_image.put(CameraImage(stamp, self._frame, k.width, k.height, k.fx, k.fy, k.cx, k.cy, data,
+                                           dist=tuple(k.dist), camera="sim_overhead"))
+            self._frame += 1
+            self.frames_published += 1
+
+
 def run(node: ServiceNode, cfg: SimServiceConfig) -> None:
     """Declare everything on ``node`` and run the sim loop until the node stops."""
     svc = SimService(cfg)
     hand_id = node.hand
     pub_state = node.publisher(keys.state_rollers(hand_id), express=True)
     pub_truth = node.publisher(keys.state_object_pose_truth(hand_id))
-    pub_pose = node.publisher(keys.state_object_pose(hand_id)) if cfg.publish_object_pose else None
+    tags_imu = cfg.tracking == "tags-imu"
+    pub_pose = node.publisher(keys.state_object_pose(hand_id)) if cfg.publish_object_pose and not tags_imu else None
+    sensors = SensorPublisher(node, svc, cfg) if tags_imu else None
     node.subscribe(keys.cmd_joints(hand_id), JointCommand, svc.on_command)
     node.serve(keys.srv_sim_reset(hand_id), ResetRequest, svc.on_reset)
     log.info("sim: %s, timestep %.4g s, rate factor %s, state at %.0f Hz, object pose %s",
              cfg.object_name, cfg.timestep_s, cfg.rate_factor or "unlimited", cfg.state_rate_hz,
-             "published" if pub_pose else "truth only")
+             "published" if pub_pose else ("left to the tracker: camera and IMU published" if tags_imu else "truth only"))
     node.announce()  # everything is declared: alive means ready
     anchor_mono, anchor_clock = time.monotonic(), svc.clock_s
     while not node.stopping:
         state, truth = svc.advance()
         pub_state.put(state)
         pub_truth.put(truth)
+        if sensors is not None:
+            with svc.lock:
+                scene = scene_of(svc.sim)
+            sensors.after_chunk(truth.stamp_s, scene)
         if pub_pose is not None:
             pub_pose.put(ObjectPose(truth.stamp_s, truth.pose, POSE_SOURCE))
         if cfg.rate_factor > 0:

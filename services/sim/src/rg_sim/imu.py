@@ -63,6 +63,10 @@ class SimImu:
         self._t_first = 0.0
         self.period_s = 1.0 / cfg.rate_hz
 
+    def restart(self) -> None:
+        """The object was teleported: the next call only takes the new orientation."""
+        self._last = None
+
     def due(self, t: float) -> bool:
         return self._last is None or t - self._last[0] >= self.period_s - 1e-9
 
