@@ -43,10 +43,13 @@ QUIET_CELLS = 1
 MIN_TAG_SIZE_M = 0.015
 SIZE_STEP_M = 0.001
 IDS_PER_OBJECT = 8
-PALM_TAG_ID = 500
-PALM_TAG_SIZE_M = 0.030
-PALM_TAG_POSITION_M = (0.0, -0.075, PALM_BASE_Z_M)
-"""On the hand's base plate, between fingers B and C, facing up (+z): seen by the overhead camera."""
+PALM_TAG_IDS = (500, 501, 502)
+PALM_TAG_SIZE_M = 0.040
+PALM_TAG_RADIUS_M = 0.085
+PALM_TAG_ANGLES_DEG = (-90.0, 30.0, 150.0)
+"""On the hand's base plate, facing up (+z), between the fingers (finger A's base lies at 90 deg)
+and outside their bases, seen by the overhead camera: one tag alone fixes the camera's tilt
+poorly (a 30 mm tag seen from 0.45 m put the camera 29 mm off), three spread over 15 cm do not."""
 FACE_TOL_M = 1e-6
 COVER_SAMPLES = 9
 LAYOUT_FILE = Path(__file__).resolve().parent / "data" / "tag_layout.json"
@@ -97,12 +100,16 @@ class ObjectTags:
 class TagLayout:
     family: str
     objects: dict[str, ObjectTags]
-    palm: Tag
+    palm: tuple[Tag, ...]
+    """The extrinsics tags on the base plate (poses in the grasp frame)."""
+
+    def palm_by_id(self) -> dict[int, Tag]:
+        return {t.id: t for t in self.palm}
 
     def to_dict(self) -> dict:
         return {
             "family": self.family, "tag_cells": TAG_CELLS, "quiet_cells": QUIET_CELLS,
-            "palm_tag": self.palm.to_dict(),
+            "palm_tags": [t.to_dict() for t in self.palm],
             "objects": {n: {"imu_pose": o.imu_pose.to_dict(), "tags": [t.to_dict() for t in o.tags]}
                         for n, o in self.objects.items()},
         }
@@ -113,7 +120,7 @@ class TagLayout:
         for name, o in d["objects"].items():
             ip = o["imu_pose"]
             objs[name] = ObjectTags(name, tuple(Tag.from_dict(t) for t in o["tags"]), Pose.of(ip["pos_m"], ip["quat_wxyz"]))
-        return TagLayout(str(d["family"]), objs, Tag.from_dict(d["palm_tag"]))
+        return TagLayout(str(d["family"]), objs, tuple(Tag.from_dict(t) for t in d["palm_tags"]))
 
 
 def _tag_frame(axis: int, sign: int) -> np.ndarray:
@@ -172,8 +179,12 @@ def derive_layout() -> TagLayout:
             tags.append(Tag(i * IDS_PER_OBJECT + side, SIDE_NAMES[side], size,
                             Pose.of(np.round(centre, 9), quat_from_matrix(R))))
         objects[name] = ObjectTags(name, tuple(tags), Pose.identity())
-    palm = Tag(PALM_TAG_ID, "palm", PALM_TAG_SIZE_M, Pose.of(PALM_TAG_POSITION_M, (1.0, 0.0, 0.0, 0.0)))
-    return TagLayout(FAMILY, objects, palm)
+    palm = []
+    for tag_id, a in zip(PALM_TAG_IDS, PALM_TAG_ANGLES_DEG):
+        r = math.radians(a)
+        pos = (round(PALM_TAG_RADIUS_M * math.cos(r), 9), round(PALM_TAG_RADIUS_M * math.sin(r), 9), PALM_BASE_Z_M)
+        palm.append(Tag(tag_id, "palm", PALM_TAG_SIZE_M, Pose.of(pos, (1.0, 0.0, 0.0, 0.0))))
+    return TagLayout(FAMILY, objects, tuple(palm))
 
 
 @cache

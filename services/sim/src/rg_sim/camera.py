@@ -86,7 +86,7 @@ class TagRenderer:
         self.dictionary = cv2.aruco.getPredefinedDictionary(cv2.aruco.DICT_APRILTAG_36h11)
         layout = load_layout()
         tags = layout.objects[object_name].tags
-        self.palm_tag = layout.palm
+        self.palm_tags = layout.palm
         self.parts: list[_Part] = []
         model = object_model(object_name)
         for part in model.parts:
@@ -97,7 +97,7 @@ class TagRenderer:
             c = t.pose.position
             dists = [float(np.min(np.abs(np.einsum("ij,ij->i", p.tris[:, 0] - c, p.normals)))) for p in self.parts]
             self.parts[int(np.argmin(dists))].tags.append(t)
-        self.textures = {t.id: tag_texture(self.dictionary, t.id) for t in (*tags, self.palm_tag)}
+        self.textures = {t.id: tag_texture(self.dictionary, t.id) for t in (*tags, *self.palm_tags)}
         R = quat_to_matrix(setup.camera_pose.quat)
         self._R, self._p = R, setup.camera_pose.position
         self._K = setup.intrinsics
@@ -182,7 +182,8 @@ class TagRenderer:
         if np.any(pc[:, 2] <= 0):
             return
         cv2.fillConvexPoly(img, np.round(self._px(pc) * 16).astype(np.int32), BASE_PLATE_RGB, cv2.LINE_AA, 4)
-        self._warp_tag(img, self.palm_tag, Pose.identity(), self._shade(np.array([0.0, 0.0, 1.0])))
+        for t in self.palm_tags:
+            self._warp_tag(img, t, Pose.identity(), self._shade(np.array([0.0, 0.0, 1.0])))
 
     def render_clean(self, scene: Scene) -> np.ndarray:
         """The image before blur, noise and compression (float32 BGR, 0..255)."""

@@ -5,8 +5,8 @@ board of ``rg-tracker tags --board`` seen in several images (or ``--camera 0 --f
 grabbed live); ``cv2.calibrateCamera`` on the board's interpolated chessboard corners.
 
 ``rg-tracker calibrate-extrinsics --image view.png --intrinsics intrinsics.json --out
-extrinsics.json``: the palm tag (id 500, on the hand's base plate, its pose in the grasp frame
-in the tag layout) seen by the camera gives the camera's pose in the grasp frame; with several
+extrinsics.json``: the palm tags (ids 500-502 on the hand's base plate, their poses in the grasp
+frame in the tag layout) seen by the camera gives the camera's pose in the grasp frame; with several
 images (or ``--camera``) the poses are averaged.
 """
 
@@ -20,10 +20,10 @@ import cv2
 import numpy as np
 
 from rg_common.camera import Intrinsics, load_intrinsics, save_json
-from rg_common.geometry import Pose, quat_from_matrix, quat_normalize
+from rg_common.geometry import Pose, quat_normalize
 from rg_common.tags import load_layout
 
-from .core.pnp import detect, make_detector
+from .core.pnp import detect, make_detector, solve_object_pose
 from .tagsheet import charuco_board
 
 MIN_CHARUCO_CORNERS = 6
@@ -70,23 +70,17 @@ def calibrate_intrinsics(images: list[np.ndarray]) -> tuple[Intrinsics, float]:
 
 
 def calibrate_extrinsics(images: list[np.ndarray], k: Intrinsics) -> tuple[Pose, int]:
-    """The camera's pose in the grasp frame from the palm tag (averaged over the images)."""
-    palm = load_layout().palm
+    """The camera's pose in the grasp frame from the palm tags (all visible ones jointly, by the
+    tracker's own PnP), averaged over the images. Returns (pose, views used)."""
+    palm = load_layout().palm_by_id()
     detector = make_detector()
-    h = palm.size_m / 2
-    square = np.array([[-h, h, 0.0], [h, h, 0.0], [h, -h, 0.0], [-h, -h, 0.0]])
     poses = []
     for img in images:
-        for d in detect(detector, img):
-            if d.id != palm.id:
-                continue
-            ok, rvec, tvec = cv2.solvePnP(square, d.corners, k.matrix(), k.dist_array(), flags=cv2.SOLVEPNP_IPPE_SQUARE)
-            if ok:
-                R, _ = cv2.Rodrigues(rvec)
-                tag_in_cam = Pose.of(tvec.ravel(), quat_from_matrix(R))
-                poses.append(palm.pose.compose(tag_in_cam.inverse()))
+        tp = solve_object_pose(detect(detector, img), palm, k.matrix(), k.dist_array())
+        if tp is not None:
+            poses.append(tp.object_in_camera.inverse())  # grasp frame in camera -> camera in grasp frame
     if not poses:
-        raise ValueError(f"palm tag {palm.id} not seen")
+        raise ValueError(f"none of the palm tags {sorted(palm)} seen")
     p = np.mean([x.position for x in poses], axis=0)
     qs = np.array([x.quat if x.quat @ poses[0].quat >= 0 else -x.quat for x in poses])
     return Pose.of(p, quat_normalize(qs.mean(axis=0))), len(poses)

@@ -34,12 +34,13 @@ def _mm(px_per_mm: float, v: float) -> int:
 
 
 def tag_image(tag: Tag, px_per_mm: float) -> np.ndarray:
+    """The tag with its quiet zone at true size: one pixel per cell scaled by nearest neighbour to
+    the exact size (cells differ by at most a pixel; the square's side is exact to a pixel)."""
     cells = TAG_CELLS + 2 * QUIET_CELLS
     side_px = _mm(px_per_mm, tag.size_m * 1e3 * cells / TAG_CELLS)
     d = cv2.aruco.getPredefinedDictionary(cv2.aruco.DICT_APRILTAG_36h11)
-    cell = max(1, side_px // cells)
-    inner = cv2.aruco.generateImageMarker(d, tag.id, TAG_CELLS * cell)
-    img = cv2.copyMakeBorder(inner, cell, cell, cell, cell, cv2.BORDER_CONSTANT, value=255)
+    inner = cv2.aruco.generateImageMarker(d, tag.id, TAG_CELLS)
+    img = cv2.copyMakeBorder(inner, QUIET_CELLS, QUIET_CELLS, QUIET_CELLS, QUIET_CELLS, cv2.BORDER_CONSTANT, value=255)
     img = cv2.resize(img, (side_px, side_px), interpolation=cv2.INTER_NEAREST)
     return cv2.rectangle(img, (0, 0), (side_px - 1, side_px - 1), 200, 1)  # cutting line
 
@@ -109,7 +110,7 @@ def main(argv: list[str] | None = None) -> int:
         page = board_sheet(a.dpi)
     else:
         layout = load_layout()
-        tags = [layout.palm] if a.object == "palm" else list(layout.objects[a.object].tags)
+        tags = list(layout.palm) if a.object == "palm" else list(layout.objects[a.object].tags)
         page = sheet(tags, a.dpi, f"Roller Grasper V3 tags: {a.object} (AprilTag 36h11, print at 100 %)")
     save(page, a.out, a.dpi)
     print(f"wrote {a.out} ({page.shape[1]} x {page.shape[0]} px at {a.dpi:g} dpi)")

@@ -60,7 +60,7 @@ class FusionConfig:
     rot_init_sigma_rad: float = math.radians(2.0)
     tag_rot_sigma_floor_rad: float = math.radians(0.15)
     tag_pos_sigma_floor_m: float = 0.3e-3
-    accel_sigma_m_s2: float = 0.2
+    accel_sigma_m_s2: float = 0.02
     """Position process noise: white acceleration of the constant-velocity model."""
     vel_max_m_s: float = 0.2
     gate_chi2: float = 16.27

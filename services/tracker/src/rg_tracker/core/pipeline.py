@@ -17,7 +17,7 @@ import numpy as np
 
 from rg_common.camera import CameraSetup, Intrinsics
 from rg_common.geometry import quat_to_matrix
-from rg_common.tags import PALM_TAG_ID, ObjectTags
+from rg_common.tags import PALM_TAG_IDS, ObjectTags
 
 from .fusion import FusedPose, FusionConfig, FusionFilter, TagMeasurement
 from .pnp import Detection, PnPConfig, TagPose, detect, make_detector, solve_object_pose
@@ -34,7 +34,7 @@ class FrameResult:
 
 class TagImuTracker:
     def __init__(self, tags: ObjectTags, camera: CameraSetup, fusion: FusionConfig | None = None, pnp: PnPConfig = PnPConfig(),
-                 other_known_ids: frozenset[int] = frozenset({PALM_TAG_ID})):
+                 other_known_ids: frozenset[int] = frozenset(PALM_TAG_IDS)):
         self.tags = tags
         self.by_id = tags.by_id()
         self.camera = camera
