@@ -70,9 +70,9 @@ def test_nan_imu_sample_is_logged_and_changes_nothing(renderer):
 
 def test_an_unknown_tag_id_is_logged_once_and_does_not_move_the_pose(renderer):
     img = cv2.imdecode(np.frombuffer(frame(renderer, POSE), np.uint8), cv2.IMREAD_GRAYSCALE)
-    stranger = cv2.resize(tag_texture(renderer.dictionary, 123), (90, 90), interpolation=cv2.INTER_AREA)
+    stranger = cv2.resize(tag_texture(renderer.dictionary, 123), (120, 120), interpolation=cv2.INTER_AREA)
     with_stranger = img.copy()
-    with_stranger[10:100, 10:100] = stranger
+    with_stranger[20:140, 20:140] = stranger
     a = TagImuTracker(object_tags("cube"), SETUP)
     b = TagImuTracker(object_tags("cube"), SETUP)
     ra = a.on_gray(T0, img, SETUP.intrinsics)

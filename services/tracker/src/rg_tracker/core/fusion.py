@@ -66,7 +66,7 @@ class FusionConfig:
     gate_chi2: float = 16.27
     """Chi-square (3 dof, p = 0.001) gate on the orientation residual."""
     pos_gate_m: float = 0.01
-    reinit_after_rejects: int = 5
+    reinit_after_rejects: int = 3
     stale_after_s: float = 0.3
     """No tag for longer than this: the position is stale (orientation continues on the gyro)."""
     history_s: float = 1.0
@@ -317,7 +317,9 @@ class FusionFilter:
         s = self._hist[-1]
         t = s.t
         age = t - self.last_tag_s
-        stale = age > self.cfg.stale_after_s
+        stale = age > self.cfg.stale_after_s or self.rejects_in_row > 0
+        """Also stale while the tags contradict the estimate (the object was moved, e.g. by a reset,
+        or a frame was wrong): the controller holds until a tag pose agrees or the filter restarts."""
         if stale:  # no extrapolation of a position nobody has seen for a while
             x, P = self._pos[1], self._pos[2]
         else:

@@ -1,6 +1,6 @@
 """The object's pose from every visible tag at once.
 
-``detect``: AprilTag 36h11 corners (OpenCV ArUco detector, AprilTag sub-pixel refinement).
+``detect``: AprilTag 36h11 corners (OpenCV's ArUco detector, then our edge-fit sub-pixel refinement).
 ``solve_object_pose``: one rigid pose from all corners of all known tags:
 
 1. hypotheses: each tag alone gives up to two poses (IPPE for squares: the planar ambiguity);
@@ -36,20 +36,90 @@ class Detection:
 
 
 def make_detector() -> cv2.aruco.ArucoDetector:
-    """Sub-pixel corners by AprilTag's own refinement (edge fits of the quad): on the simulated
-    images (12 poses, 848 x 480, blur + noise + JPEG) the cube's pose came out with median
-    errors 0.36 mm / 0.08 deg, against 1.07 mm / 0.23 deg with cornerSubPix, 2.8 mm / 0.10 deg
-    with contour refinement and 2.4 mm / 0.40 deg without refinement."""
+    """OpenCV's detector for the tags; the corners are refined afterwards by :func:`refine_corners`
+    (OpenCV's own AprilTag refinement is as accurate but took 140-160 ms per 848 x 480 frame here,
+    cornerSubPix is fast but biased on a square's outer corners: see :func:`detect`)."""
     params = cv2.aruco.DetectorParameters()
-    params.cornerRefinementMethod = cv2.aruco.CORNER_REFINE_APRILTAG
+    params.cornerRefinementMethod = cv2.aruco.CORNER_REFINE_NONE
     return cv2.aruco.ArucoDetector(cv2.aruco.getPredefinedDictionary(DICTIONARY), params)
 
 
+EDGE_SAMPLES = 24
+EDGE_MARGIN = 0.15
+"""Edge samples skip this fraction of the edge at each end (the corners' blur)."""
+EDGE_SEARCH_PX = 3.0
+EDGE_STEP_PX = 0.25
+
+
+def refine_corners(gray: np.ndarray, corners: np.ndarray) -> np.ndarray | None:
+    """Sub-pixel corners of a tag's black square: each of its four edges is located at points
+    along it (where the intensity profile across the edge crosses half-way between the black
+    inside and the white quiet zone, which a symmetric blur does not move), a line is fitted to
+    them, and adjacent lines are intersected. None when an edge cannot be measured."""
+    c = np.asarray(corners, dtype=float)
+    centre = c.mean(axis=0)
+    offs = np.arange(-EDGE_SEARCH_PX, EDGE_SEARCH_PX + 1e-9, EDGE_STEP_PX)
+    lines = []
+    img = gray.astype(np.float32)
+    for i in range(4):
+        a, b = c[i], c[(i + 1) % 4]
+        d = b - a
+        length = float(np.linalg.norm(d))
+        if length < 8:
+            return None
+        d /= length
+        n = np.array([-d[1], d[0]])
+        if n @ (a - centre) < 0:
+            n = -n  # outward normal
+        ts = np.linspace(EDGE_MARGIN, 1 - EDGE_MARGIN, EDGE_SAMPLES) * length
+        base = a[None, :] + ts[:, None] * d[None, :]
+        pts = base[:, None, :] + offs[None, :, None] * n[None, None, :]
+        prof = cv2.remap(img, pts[..., 0].astype(np.float32), pts[..., 1].astype(np.float32), cv2.INTER_LINEAR,
+                         borderMode=cv2.BORDER_REPLICATE)
+        lo = prof[:, :3].mean(axis=1, keepdims=True)
+        hi = prof[:, -3:].mean(axis=1, keepdims=True)
+        ok = (hi - lo).ravel() > 20.0
+        x = (prof - lo) / np.maximum(hi - lo, 1e-6) - 0.5  # -0.5 inside .. +0.5 outside
+        cross = (x[:, :-1] < 0) & (x[:, 1:] >= 0)
+        ok &= cross.sum(axis=1) == 1  # one clean crossing
+        j = np.argmax(cross, axis=1)
+        rows = np.arange(len(x))
+        x0, x1 = x[rows, j], x[rows, j + 1]
+        f = -x0 / np.where(x1 - x0 == 0, 1.0, x1 - x0)
+        found = (base + ((offs[j] + f * EDGE_STEP_PX)[:, None]) * n[None, :])[ok]
+        if len(found) < EDGE_SAMPLES // 3:
+            return None
+        vx, vy, x0, y0 = cv2.fitLine(np.asarray(found, np.float32), cv2.DIST_HUBER, 0, 0.01, 0.01).ravel()
+        lines.append((np.array([x0, y0], float), np.array([vx, vy], float)))
+    out = np.zeros((4, 2))
+    for i in range(4):  # corner i lies on edges i-1 (d -> a) and i (a -> b)
+        (p1, v1), (p2, v2) = lines[i - 1], lines[i]
+        A = np.column_stack([v1, -v2])
+        if abs(np.linalg.det(A)) < 1e-6:
+            return None
+        s, _ = np.linalg.solve(A, p2 - p1)
+        out[i] = p1 + s * v1
+    if np.max(np.linalg.norm(out - c, axis=1)) > 2 * EDGE_SEARCH_PX:
+        return None
+    return out
+
+
 def detect(detector: cv2.aruco.ArucoDetector, gray: np.ndarray) -> list[Detection]:
+    """Tags in a grey image with sub-pixel corners (:func:`refine_corners`; a tag whose edges
+    cannot be measured keeps OpenCV's corners). On the simulated images (12 poses, 848 x 480,
+    blur + noise + JPEG) the cube's pose came out with median errors of 0.17 mm / 0.08 deg (max
+    1.2 mm / 0.4 deg) in 11 ms per frame (loaded 2-core machine); OpenCV's AprilTag refinement
+    gave 0.09 mm / 0.07 deg in 110-160 ms, cornerSubPix alone 1.1 mm / 0.23 deg, no refinement
+    2.6 mm / 0.40 deg."""
     corners, ids, _ = detector.detectMarkers(gray)
     if ids is None:
         return []
-    return [Detection(int(i), np.asarray(c, dtype=float).reshape(4, 2)) for i, c in zip(ids.ravel(), corners)]
+    out = []
+    for i, c in zip(ids.ravel(), corners):
+        raw = np.asarray(c, dtype=float).reshape(4, 2)
+        fine = refine_corners(gray, raw)
+        out.append(Detection(int(i), raw if fine is None else fine))
+    return out
 
 
 @dataclass(frozen=True)
