@@ -13,9 +13,14 @@ and the latency from exposure to published pose.
    with a 1.5 s camera dropout shows the stale flag and the gyro-only orientation.
 2. Live, over Zenoh (``rg up --tracking tags-imu --only sim,tracker,controller``, real time):
    while the controller manipulates the cube, the fused poses on ``state/object_pose`` vs
-   ``state/sim/object_pose_truth`` at the same stamp, and for each camera frame the wall time
-   from its exposure stamp to the arrival of the first pose that includes it (a pose includes
-   the frames up to ``stamp_s - quality.tag_age_s``), plus the publication rate.
+   ``state/sim/object_pose_truth`` at the same stamp (only while a manipulation runs; a reset
+   teleports the object, which the tracker needs ~0.2 s to re-lock onto, so each manipulation
+   starts 0.5 s after its reset), the publication rate, and the latency from exposure to the
+   published pose: the camera model's exposure-to-delivery time (45 ms of simulated time) plus
+   the measured wall time from the frame's arrival to the arrival of the first pose that
+   includes it (a pose includes the frames up to ``stamp_s - quality.tag_age_s``). Wall clock
+   differences, not stamps against the wall clock: on a loaded machine the sim runs behind real
+   time and its stamps with it (up to its 0.25 s re-anchoring limit).
 """
 
 from __future__ import annotations
@@ -43,6 +48,8 @@ from rg_lab.studies.tracking import TrackingSetup, run_episode
 from rg_stack.clients import call
 
 ROOT = Path(__file__).resolve().parents[1]
+RELOCK_WAIT_S = 0.5
+CAMERA_LATENCY_S = TrackingSetup().camera_latency_s
 
 
 def stats(a: np.ndarray, scale: float) -> dict:
@@ -98,7 +105,9 @@ def live(seconds: float) -> dict:
     lock = threading.Lock()
     truth: dict[int, Pose] = {}
     poses: list[tuple[float, ObjectPose]] = []
-    frames: dict[int, float] = {}  # exposure stamp (us) -> wall arrival
+    frames: dict[int, float] = {}  # exposure stamp (1e-4 s) -> wall arrival
+    truth_arrival: dict[int, float] = {}
+    windows: list[tuple[float, float]] = []
     try:
         line = ""
         deadline = time.monotonic() + 90
@@ -111,6 +120,7 @@ def live(seconds: float) -> dict:
                 m = codec.decode(ObjectPose, sample.payload.to_bytes())
                 with lock:
                     truth[round(m.stamp_s * 1e4)] = m.pose
+                    truth_arrival[round(m.stamp_s * 1e4)] = time.time()
 
             def on_pose(sample):
                 m = codec.decode(ObjectPose, sample.payload.to_bytes())
@@ -132,10 +142,13 @@ def live(seconds: float) -> dict:
                 k = 0
                 while time.monotonic() < t_end:
                     call(s, keys.srv_sim_reset(), ResetRequest("cube", Pose.identity(), k), ResetReply, 30.0)
+                    time.sleep(RELOCK_WAIT_S)
                     rx, ry, rz, dx = goals[k % len(goals)]
                     goal = Pose.of((dx, 0.0, 0.0), quat_from_rotvec(np.radians([rx, ry, rz])))
+                    w0 = time.time()
                     r = call(s, keys.srv_manipulate(), ManipulateRequest("cube", goal, use_planner=False, timeout_s=20.0),
                              ManipulateReply, 30.0)
+                    windows.append((w0, time.time()))
                     done.append({"goal_rotvec_deg": [rx, ry, rz], "success": r.success, "reason": r.reason, "steps": r.steps})
                     k += 1
             finally:
@@ -148,24 +161,30 @@ def live(seconds: float) -> dict:
     with lock:
         pe, re_ = [], []
         lat = {}
+        behind_sim = []
         for wall, m in poses:
-            ref = truth.get(round(m.stamp_s * 1e4))
-            if ref is not None and m.quality is not None and not m.quality.stale:
+            k = round(m.stamp_s * 1e4)
+            ref = truth.get(k)
+            manipulating = any(a <= wall <= b for a, b in windows)
+            if ref is not None and m.quality is not None and not m.quality.stale and manipulating:
                 pe.append(np.linalg.norm(m.pose.position - ref.position))
                 re_.append(quat_angle_between(m.pose.quat, ref.quat))
+            if k in truth_arrival:
+                behind_sim.append(wall - truth_arrival[k])
             if m.quality is not None:
                 tag_stamp = round((m.stamp_s - m.quality.tag_age_s) * 1e4)
                 if tag_stamp in frames and tag_stamp not in lat:
-                    lat[tag_stamp] = wall - tag_stamp * 1e-4
+                    lat[tag_stamp] = wall - frames[tag_stamp]
         walls = np.array([w for w, _ in poses])
-        data_age = np.array([w - m.stamp_s for w, m in poses])
     span = walls.max() - walls.min()
     return {
         "seconds": seconds, "manipulations": done, "poses": len(poses), "frames": len(frames),
         "publish_rate_hz": round(len(poses) / span, 1),
         "tracking_error_at_stamp": {"pos_mm": stats(np.array(pe), 1e3), "rot_deg": stats(np.array(re_), 180 / math.pi)},
-        "latency_exposure_to_pose_ms": stats(np.array(list(lat.values())), 1e3),
-        "pose_data_age_ms": stats(data_age, 1e3),
+        "camera_exposure_to_delivery_ms (sim model)": CAMERA_LATENCY_S * 1e3,
+        "frame_arrival_to_pose_ms": stats(np.array(list(lat.values())), 1e3),
+        "latency_exposure_to_pose_ms": stats(np.array(list(lat.values())) + CAMERA_LATENCY_S, 1e3),
+        "pose_behind_sim_state_ms": stats(np.array(behind_sim), 1e3),
         "frames_with_a_pose": len(lat),
     }
 

@@ -199,3 +199,20 @@ def test_liveliness_delete_and_note():
     n = mp.note("info", "hello", T0)
     assert n.ops[0].path == f"/{keys.event_log('recorder', HAND)}"
     assert mp.counts[Status.LIVELINESS] == 2 and "2 liveliness" in mp.summary()
+
+
+def test_camera_image_tags_imu_and_pose_quality():
+    img_key, tags_key, imu_key = keys.state_camera_image(HAND), keys.state_camera_tags(HAND), keys.state_imu(HAND)
+    lg = logs(message_ops(img_key, m.CameraImage(T0, 1, 4, 4, 5.0, 5.0, 2.0, 2.0, b"\xff\xd8\xff\xd9")))
+    assert isinstance(lg[f"/{img_key}"].archetypes[0], rr.EncodedImage)
+    assert tags_key.startswith(img_key + "/")  # the outlines sit below the image: the viewer overlays them
+    det = m.TagDetections(T0, (4, 9), ((0.0, 0.0, 1.0, 0.0, 1.0, 1.0, 0.0, 1.0),) * 2, (4,), 0.1)
+    ops = message_ops(tags_key, det)
+    strips = archetype(logs(ops)[f"/{tags_key}"], rr.LineStrips2D)
+    assert strips.labels.as_arrow_array().to_pylist() == ["4", "9"]
+    assert scalars(ops)[f"/{tags_key}/count"] == [1.0]
+    assert scalars(message_ops(imu_key, m.ImuSample(T0, (0.1, 0.2, 0.3))))[f"/{imu_key}/gyro_rad_s"] == pytest.approx([0.1, 0.2, 0.3])
+    pose_key = keys.state_object_pose(HAND)
+    q = m.PoseQuality(0.001, 0.01, True, 0.5, 0)
+    sc = scalars(message_ops(pose_key, m.ObjectPose(T0, POSE, "tracker/tags-imu", q)))
+    assert sc[f"/{pose_key}/quality/stale"] == [1.0] and sc[f"/{pose_key}/quality/pos_sigma_m"] == [0.001]

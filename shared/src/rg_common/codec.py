@@ -15,6 +15,8 @@ import msgspec
 from . import keys
 from .errors import MessageError
 from .messages import (
+    CameraImage,
+    ImuSample,
     JointCommand,
     LogEvent,
     Message,
@@ -22,6 +24,7 @@ from .messages import (
     PlanEvent,
     ProgressEvent,
     RollerState,
+    TagDetections,
 )
 from .wire import JSON_ENCODER, MSGPACK_ENCODER, decoders, validate, wire_map
 
@@ -105,6 +108,9 @@ def stream_types(hand: str = keys.DEFAULT_HAND) -> dict[str, type[Message]]:
         keys.state_object_pose_truth(hand): ObjectPose,
         keys.event_manipulate(hand): ProgressEvent,
         keys.event_plan(hand): PlanEvent,
+        keys.state_camera_image(hand): CameraImage,
+        keys.state_camera_tags(hand): TagDetections,
+        keys.state_imu(hand): ImuSample,
     }
 
 

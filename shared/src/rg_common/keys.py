@@ -71,6 +71,11 @@ def state_camera_image(hand: str = DEFAULT_HAND) -> str:
     return f"{root(hand)}/state/camera/image"
 
 
+def state_camera_tags(hand: str = DEFAULT_HAND) -> str:
+    """The tags the tracker detected in each frame (below the image's key: Rerun overlays them)."""
+    return f"{root(hand)}/state/camera/image/tags"
+
+
 def state_imu(hand: str = DEFAULT_HAND) -> str:
     """The object's IMU samples (gyro, device orientation), from the device bridge or the sim."""
     return f"{root(hand)}/state/imu"
@@ -104,6 +109,7 @@ def table(hand: str = DEFAULT_HAND) -> list[tuple[str, str]]:
         (state_object_pose(hand), "put >= 30 Hz: ObjectPose (fused), tracker (or sim without tracker) -> all"),
         (state_object_pose_truth(hand), "put: ObjectPose, simulator ground truth"),
         (state_camera_image(hand), "put 30 Hz: CameraImage (JPEG + intrinsics), camera or sim -> tracker"),
+        (state_camera_tags(hand), "put per frame: TagDetections (ids, corners, used), tracker -> recorder"),
         (state_imu(hand), "put 100 Hz: ImuSample (gyro, orientation), IMU bridge or sim -> tracker"),
         (srv_plan(hand), "queryable: PlanRequest -> PlanReply (planner)"),
         (srv_manipulate(hand), "queryable: ManipulateRequest -> ManipulateReply (controller)"),

@@ -41,7 +41,7 @@ __all__ = [
     "PLAN_MAX_ITERATIONS_MAX", "TIMEOUT_MAX_S", "POINT_ABS_MAX_M", "Message", "pose_from_wire",
     "RollerState", "JointCommand", "ObjectPose", "PlanRequest", "PlanReply", "ManipulateRequest", "ManipulateReply",
     "ResetRequest", "ResetReply", "ErrorReply", "ProgressEvent", "PlanEvent", "LogEvent", "ALL_MESSAGES",
-    "PoseQuality", "CameraImage", "ImuSample", "IMAGE_MAX_BYTES", "IMAGE_MAX_SIDE_PX", "GYRO_MAX_RAD_S",
+    "PoseQuality", "CameraImage", "ImuSample", "TagDetections", "IMAGE_MAX_BYTES", "IMAGE_MAX_SIDE_PX", "GYRO_MAX_RAD_S",
 ]
 
 PLAN_POINTS_MIN = 64
@@ -334,6 +334,25 @@ class ImuSample(Message, frozen=True):
             check_vector(self.accel_m_s2, "ImuSample.accel_m_s2")
 
 
+class TagDetections(Message, frozen=True):
+    """The tags the tracker found in one frame (``state/camera/image/tags``, for the recorder's
+    overlay on the image): ids, corners in pixels (x0, y0, ... x3, y3; OpenCV's corner order),
+    which ids the pose used, and the pose's reprojection RMS."""
+
+    KIND: ClassVar[str] = "TagDetections"
+    stamp_s: Stamp
+    """The frame's exposure time."""
+    ids: tuple[int, ...]
+    corners_px: tuple[tuple[float, float, float, float, float, float, float, float], ...]
+    used: tuple[int, ...] = ()
+    rms_px: NonNegative = 0.0
+
+    def _check(self) -> None:
+        check_length(self.corners_px, "TagDetections.corners_px", len(self.ids))
+        for i, c in enumerate(self.corners_px):
+            check_vector(c, f"TagDetections.corners_px[{i}]")
+
+
 # ------------------------------------------------------------------ project events
 class ProgressEvent(Message, frozen=True):
     """Controller progress: one per waypoint reached or passed, and one at termination."""
@@ -374,5 +393,5 @@ class LogEvent(Message, frozen=True):
 
 ALL_MESSAGES: tuple[type[Message], ...] = (
     RollerState, JointCommand, ObjectPose, PlanRequest, PlanReply, ManipulateRequest, ManipulateReply,
-    ResetRequest, ResetReply, ErrorReply, ProgressEvent, PlanEvent, LogEvent, CameraImage, ImuSample,
+    ResetRequest, ResetReply, ErrorReply, ProgressEvent, PlanEvent, LogEvent, CameraImage, ImuSample, TagDetections,
 )

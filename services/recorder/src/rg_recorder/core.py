@@ -20,6 +20,11 @@ Mapping (entity path = ``"/" + key``, each key chunk escaped for Rerun):
 * ``PlanEvent``    -> ``Points3D`` of the tree nodes (``/<key>/tree/nodes``), ``LineStrips3D``
   of the tree edges (``/<key>/tree/edges``) and of the path (``/<key>/path``), the waypoints
   as points (``/<key>/waypoints``) and a ``TextLog`` summary at ``/<key>``.
+* ``CameraImage``  -> ``EncodedImage`` (the JPEG as sent) at ``/<key>``; ``TagDetections``
+  (``state/camera/image/tags``, below the image's entity, so the viewer overlays them) ->
+  ``LineStrips2D`` of the tag outlines labelled by id (green: used by the pose, red: not);
+  ``ImuSample`` -> series ``/<key>/gyro_rad_s``; an ``ObjectPose``'s ``quality`` -> scalars
+  ``/<key>/quality/...`` (the fused pose and the sim's true pose are both transforms).
 * unknown keys, undecodable payloads, deletes, liveliness -> ``TextLog`` at ``/<key>``,
   counted by :class:`Mapper`. Nothing is dropped silently.
 
@@ -42,6 +47,8 @@ from rg_common.errors import MessageError
 from rg_common.geometry import wxyz_to_xyzw
 from rg_common.hand import JOINT_INDEX, JOINT_NAMES
 from rg_common.messages import (
+    CameraImage,
+    ImuSample,
     JointCommand,
     LogEvent,
     Message,
@@ -49,6 +56,7 @@ from rg_common.messages import (
     PlanEvent,
     ProgressEvent,
     RollerState,
+    TagDetections,
 )
 from rg_common.objects import OBJECTS
 
@@ -75,6 +83,8 @@ POSITION, VELOCITY, EFFORT = "position", "velocity", "effort"
 POS_M = "pos_m"
 AXES = ("x", "y", "z")
 BOX = "box"
+TAG_USED_RGB = (40, 220, 60)
+TAG_OTHER_RGB = (230, 60, 40)
 
 
 class Status(str, Enum):
@@ -194,6 +204,11 @@ def _object_pose(key: str, msg: ObjectPose, box_size_m: tuple[float, float, floa
     ]
     ops.append(LogOp(path, (rr.TransformAxes3D(POSE_AXIS_LENGTH_M),), static=True))
     ops += _series(key, POS_M, AXES, msg.pose.pos_m)
+    if msg.quality is not None:
+        q = msg.quality
+        ops += [LogOp(entity_path(key, "quality", name), (rr.Scalars(float(v)),))
+                for name, v in (("pos_sigma_m", q.pos_sigma_m), ("rot_sigma_rad", q.rot_sigma_rad), ("stale", q.stale),
+                                ("tag_age_s", q.tag_age_s))]
     if box_size_m is not None:
         half = [0.5 * s for s in box_size_m]
         ops.append(LogOp(entity_path(key, BOX), (rr.Boxes3D(half_sizes=[half], centers=[[0.0, 0.0, 0.0]]),)))
@@ -234,6 +249,23 @@ def _plan_event(key: str, msg: PlanEvent) -> list[Op]:
     return ops
 
 
+def _camera_image(key: str, msg: CameraImage) -> list[Op]:
+    media = "image/jpeg" if msg.encoding == "jpeg" else "image/png"
+    return [LogOp(entity_path(key), (rr.EncodedImage(contents=msg.data, media_type=media),))]
+
+
+def _tag_detections(key: str, msg: TagDetections) -> list[Op]:
+    quads = [np.asarray(c, dtype=float).reshape(4, 2)[[0, 1, 2, 3, 0]] for c in msg.corners_px]
+    used = set(msg.used)
+    colors = [TAG_USED_RGB if i in used else TAG_OTHER_RGB for i in msg.ids]
+    return [LogOp(entity_path(key), (rr.LineStrips2D(quads, labels=[str(i) for i in msg.ids], colors=colors),)),
+            _scalar(key, "rms_px", msg.rms_px), _scalar(key, "count", len(msg.used))]
+
+
+def _imu_sample(key: str, msg: ImuSample) -> list[Op]:
+    return _series(key, "gyro_rad_s", AXES, msg.gyro_rad_s)
+
+
 def message_ops(key: str, msg: Message, box_size_m: tuple[float, float, float] | None = DEFAULT_BOX_SIZE_M) -> list[Op]:
     """The Rerun operations for one decoded message on ``key`` (stateless).
 
@@ -251,6 +283,12 @@ def message_ops(key: str, msg: Message, box_size_m: tuple[float, float, float] |
         return _log_event(key, msg)
     if isinstance(msg, PlanEvent):
         return _plan_event(key, msg)
+    if isinstance(msg, CameraImage):
+        return _camera_image(key, msg)
+    if isinstance(msg, TagDetections):
+        return _tag_detections(key, msg)
+    if isinstance(msg, ImuSample):
+        return _imu_sample(key, msg)
     return [_text(entity_path(key), f"{type(msg).__name__}: {msg!r}"[:PREVIEW_CHARS], LEVEL_INFO)]
 
 

@@ -7,6 +7,9 @@ the fused pose goes out after every IMU sample (100 Hz with the MetaMotion or th
 after every frame, and at least every ``1 / min_rate_hz`` (so a stale flag reaches the
 controller even when nothing arrives), with ``quality`` (sigmas, tag age, stale).
 
+The tags found in each frame go out on ``state/camera/image/tags`` (the recorder draws them
+over the image).
+
 Threads: the Zenoh callbacks only queue (IMU samples: all of them, bounded; frames: only the
 newest); one worker runs the core. Bad inputs (a corrupt JPEG, a NaN gyro sample, which the
 message decoder already refuses, an unknown tag id) leave the pose unchanged and are logged
@@ -28,7 +31,7 @@ import numpy as np
 
 from rg_common import keys
 from rg_common.camera import CameraSetup, SIM_CAMERA_FILE, load_camera_pose, load_intrinsics, load_setup
-from rg_common.messages import ObjectPose, PoseQuality
+from rg_common.messages import ObjectPose, PoseQuality, TagDetections
 from rg_common.objects import OBJECT_NAMES
 from rg_common.runtime import ServiceNode
 from rg_common.tags import object_tags
@@ -88,6 +91,7 @@ class TagsImuService:
         self.camera, self.imu = camera, imu
         self.min_period_s = 1.0 / min_rate_hz
         self.pub = node.publisher(keys.state_object_pose(node.hand))
+        self.pub_tags = node.publisher(keys.state_camera_tags(node.hand))
         self._imu_q: collections.deque[ImuReading] = collections.deque(maxlen=IMU_QUEUE_MAX)
         self._frame: Frame | None = None
         self._lock = threading.Lock()
@@ -147,6 +151,11 @@ class TagsImuService:
             else:
                 res = self.tracker.on_image(f.stamp_s, f.data or b"", f.intrinsics)
             self.last_frame_result = res
+            if res.detections:
+                tp = res.tag_pose
+                self.pub_tags.put(TagDetections(f.stamp_s, tuple(d.id for d in res.detections),
+                                                tuple(tuple(float(x) for x in d.corners.ravel()) for d in res.detections),
+                                                tp.used_ids if tp else (), tp.rms_px if tp else 0.0))
             if res.problem:
                 self._problem(res.problem)
             if res.measurement is not None:
