@@ -73,3 +73,13 @@ def test_stack_plan():
     assert all("--connect" in p.argv for p in plan.processes[1:])
     assert plan_stack(only=["sim"], python="py").names == ["router", "sim"]
     assert plan_stack(backend="hardware", python="py").names == ["router", "hand_io", "tracker", "controller", "planner"]
+
+
+def test_tracking_tags_imu_plan():
+    plan = plan_stack(tracking="tags-imu", python="py")
+    assert plan.names == ["router", "sim", "tracker", "controller", "planner"]
+    argv = {p.name: p.argv for p in plan.processes}
+    assert argv["sim"][-2:] == ("--tracking", "tags-imu") and argv["tracker"][-2:] == ("--source", "tags-imu")
+    assert plan_stack(tracking="tags-imu", backend="hardware", python="py").names.count("tracker") == 1
+    with pytest.raises(ValueError):
+        plan_stack(tracking="magic")
