@@ -60,13 +60,14 @@ def stats(a: np.ndarray, scale: float) -> dict:
 
 def in_process(pairs: int, seed: int) -> dict:
     rows = []
-    pe, re_, pn, rn = [], [], [], []
+    pe, re_, pn, rn, stale = [], [], [], [], []
     t0 = time.perf_counter()
     for i, (start, goal) in enumerate(draw_pairs("cube", pairs, seed)):
         truth = run_episode("cube", start, goal, seed + i, "truth")
         tr = run_episode("cube", start, goal, seed + i, "tracker")
         pe.append(tr.pos_err_m), re_.append(tr.rot_err_rad), pn.append(tr.pos_err_now_m), rn.append(tr.rot_err_rad)
         rn[-1] = tr.rot_err_now_rad
+        stale.append(tr.stale[:len(tr.pos_err_m)])
         rows.append({"pair": i, "truth": {"success": truth.success, "termination": truth.termination, "steps": truth.steps},
                      "tracker": {"success": tr.success, "termination": tr.termination, "steps": tr.steps,
                                  "pos_err_median_mm": round(float(np.median(tr.pos_err_m)) * 1e3, 3),
@@ -90,6 +91,11 @@ def in_process(pairs: int, seed: int) -> dict:
         "success_difference_pp": round(100 * float(succ_tr - succ_truth), 1),
         "tracking_error_at_stamp": {"pos_mm": stats(np.concatenate(pe), 1e3), "rot_deg": stats(np.concatenate(re_), 180 / math.pi)},
         "tracking_error_now": {"pos_mm": stats(np.concatenate(pn), 1e3), "rot_deg": stats(np.concatenate(rn), 180 / math.pi)},
+        "tracking_error_at_stamp_not_stale": {"pos_mm": stats(np.concatenate(pe)[~np.concatenate(stale)], 1e3),
+                                              "rot_deg": stats(np.concatenate(re_)[~np.concatenate(stale)], 180 / math.pi)},
+        "stale_fraction": round(float(np.concatenate(stale).mean()), 4),
+        "episodes_ended_holding_on_stale": int(sum(r["tracker"]["termination"] == "running" and r["tracker"]["stale_fraction"] > 0.2
+                                                   for r in rows)),
         "dropout_episode": {"dropout_s": [1.0, 2.5], "stale_fraction_while_blind": round(float(d.stale[blind].mean()), 3),
                             "rot_err_max_while_blind_deg": round(math.degrees(float(d.rot_err_rad[blind].max())), 3),
                             "success": d.success, "termination": d.termination},

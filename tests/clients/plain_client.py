@@ -33,6 +33,10 @@ VALID = {
                       "pos_error_m": 0.0, "orientation_error": 0.0, "steps": 0},
     "PlanEvent": {"stamp_s": 1.0, "found": False, "waypoints": [], "tree_pos_m": [[0, 0, 0]], "tree_parent": [-1]},
     "LogEvent": {"stamp_s": 1.0, "level": "info", "text": "hello"},
+    "CameraImage": {"stamp_s": 1.0, "frame": 0, "width": 2, "height": 2, "fx": 1.0, "fy": 1.0, "cx": 1.0, "cy": 1.0,
+                    "data": b"\xff\xd8\xff\xd9"},
+    "ImuSample": {"stamp_s": 1.0, "gyro_rad_s": [0.0, 0.1, 0.0]},
+    "TagDetections": {"stamp_s": 1.0, "ids": [4], "corners_px": [[0, 0, 1, 0, 1, 1, 0, 1]]},
 }
 MALFORMED = [
     b"\xc1\xc1\xc1",  # never-used msgpack byte
