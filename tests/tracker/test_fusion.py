@@ -26,11 +26,12 @@ def position(t: float) -> np.ndarray:
     return np.array([0.01 * math.sin(0.8 * t), 0.005 * math.cos(0.6 * t), 0.003 * math.sin(1.1 * t)])
 
 
-def run(seconds: float, dropout=(), seed=0, gyro_noise=math.radians(0.05), tag_sigma=math.radians(0.2), nan_at=None):
+def run(seconds: float, dropout=(), seed=0, gyro_noise=math.radians(0.05), tag_sigma=math.radians(0.2), nan_at=None,
+        true_mount=MOUNT, align=True):
     rng = np.random.default_rng(seed)
-    cfg = FusionConfig(imu_in_object=tuple(MOUNT))
+    cfg = FusionConfig(imu_in_object=tuple(MOUNT), align_min_pairs=3 if align else 10**9)
     f = FusionFilter(cfg)
-    R_io = quat_to_matrix(MOUNT).T
+    R_io = quat_to_matrix(true_mount).T
     q = quat_from_rotvec([0.3, -0.2, 1.0])
     t = 100.0
     next_cam = t
@@ -112,3 +113,21 @@ def test_a_wrong_tag_pose_is_gated_out_and_repeated_ones_restart_the_filter():
     for i in range(1, FusionConfig().reinit_after_rejects):
         why = f.add_tags(TagMeasurement(t + 0.001 * i, flipped, cov, 1))
     assert "restarted" in why and f.counts["reinit"] == 1
+
+
+def test_imu_mounting_error_is_estimated_from_the_tags():
+    """The IMU sits 2.9 deg off its nominal mounting: the filter learns it (2.2 deg left after 5 s,
+    1.1 after 10 s, 0.7 after 20 s of this motion)."""
+    true_mount = quat_mul(MOUNT, quat_from_rotvec(np.radians([2.0, -1.5, 1.5])))
+    f, log = run(20.0, true_mount=true_mount)
+    assert f.align_pairs > 20
+    err = np.degrees(np.arccos(np.clip((np.trace(f.R_oi.T @ quat_to_matrix(true_mount)) - 1) / 2, -1, 1)))
+    assert err < 1.0
+    # a 3 s dropout (about 120 deg of turning on the gyro alone) drifts less than with the nominal
+    # mounting (measured: 2.6 deg against 6.2 deg)
+    worst = []
+    for align in (True, False):
+        _, log = run(16.0, dropout=((10.0, 13.0),), true_mount=true_mount, align=align)
+        during = log[(log[:, 0] > 10.0 + CAM_LATENCY) & (log[:, 0] < 13.0)]
+        worst.append(np.degrees(np.max(during[:, 1])))
+    assert worst[0] < 0.6 * worst[1], worst
