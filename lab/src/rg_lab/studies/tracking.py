@@ -152,7 +152,10 @@ def run_episode(obj: str, start: Pose, goal: Pose, seed: int, source: str = "tra
     final = sim.object_pose()
     e_p, e_q = pose_errors(goal, final)
     out.success = bool(res.ok and e_p < controller.reach_pos_tol_m and e_q < controller.reach_ori_tol)
-    out.termination = policy.termination.value if res.ok else "grasp failed"
+    term = policy.termination.value
+    if not policy.termination.done:
+        term = "timeout"  # the episode's 600 control steps (or its wall of held steps) ran out
+    out.termination = term if res.ok else "grasp failed"
     out.steps = policy.steps
     out.final_pos_err_m, out.final_e_q = e_p, e_q
     out.pos_err_m, out.rot_err_rad = np.asarray(pe), np.asarray(re_)
