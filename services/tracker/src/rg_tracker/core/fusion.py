@@ -90,6 +90,8 @@ class FusionConfig:
     """Weight (in pairs of a 6 deg turn) of the nominal mounting: what the motion does not
     show (rotation about a single axis leaves the mounting about it unseen) stays nominal."""
     align_min_pairs: int = 3
+    align_gate_frac: float = 0.2
+    """A pair whose turns differ by more than this fraction of the turn is not used."""
 
 
 @dataclass(frozen=True)
@@ -175,6 +177,7 @@ class FusionFilter:
         self._pos = None
         self._update_position(m)
         self.rejects_in_row = 0
+        self._anchor = None  # no alignment pair across a restart (the object may have been moved)
 
     # ------------------------------------------------------------ inputs
     def add_gyro(self, stamp_s: float, w_imu) -> str:
@@ -309,6 +312,8 @@ class FusionFilter:
                 break
         theta_i = _log(q_i)
         self._anchor = (m.stamp_s, m.pose.quat.copy())
+        if np.linalg.norm(theta_o - self.R_oi @ theta_i) > self.cfg.align_gate_frac * np.linalg.norm(theta_o):
+            return  # the tags and the gyro disagree on the turn itself (a moved object, a gap): no pair
         self._align_H += np.outer(theta_o, theta_i)
         self.align_pairs += 1
         if self.align_pairs < self.cfg.align_min_pairs:
