@@ -30,6 +30,8 @@ from .wire import (
     OneOf,
     Range,
     check_length,
+    check_number,
+    check_vector,
     pose_from_wire,
     short,
 )
@@ -40,6 +42,7 @@ __all__ = [
     "RollerState", "JointCommand", "ObjectPose", "PlanRequest", "PlanReply", "ManipulateRequest", "ManipulateReply",
     "ResetRequest", "ResetReply", "ErrorReply", "ProgressEvent", "PlanEvent", "LogEvent", "StopCommand",
     "FaultRequest", "EmulatorStatus", "StatusRequest", "SwapRequest", "SwapReply", "ALL_MESSAGES",
+    "PoseQuality", "CameraImage", "ImuSample", "TagDetections", "IMAGE_MAX_BYTES", "IMAGE_MAX_SIDE_PX", "GYRO_MAX_RAD_S",
 ]
 
 PLAN_POINTS_MIN = 64
@@ -130,13 +133,46 @@ class JointCommand(Message, frozen=True):
         return JointCommand(stamp_s, hand.JOINT_NAMES, tuple(float(x) for x in position))
 
 
+class PoseQuality(msgspec.Struct, frozen=True):
+    """How much to trust a fused pose (``ObjectPose.quality``, optional; the tracker sets it).
+
+    ``stale``: no tag has been seen for longer than the tracker's stated time; the orientation
+    then continues from the IMU but the position is old, and the controller holds."""
+
+    pos_sigma_m: float
+    """1-sigma position uncertainty (largest axis)."""
+    rot_sigma_rad: float
+    """1-sigma orientation uncertainty (largest axis)."""
+    stale: bool = False
+    tag_age_s: float = 0.0
+    """Time since the last tag measurement."""
+    tags: int = 0
+    """Tags used in the last measurement."""
+
+    def check(self, where: str) -> None:
+        for name in ("pos_sigma_m", "rot_sigma_rad", "tag_age_s"):
+            check_number(getattr(self, name), f"{where}.{name}", 0.0)
+        if not 0 <= self.tags <= 1000:
+            raise MessageError(f"{where}.tags: {self.tags} outside [0, 1000]", "out_of_range")
+
+
 class ObjectPose(Message, frozen=True):
     KIND: ClassVar[str] = "ObjectPose"
     stamp_s: Stamp
     pose: Pose
     source: str = "unknown"
+    quality: PoseQuality | None = None
+    """Optional (absent in older payloads and from sources that do not know it)."""
     object: str | None = None
     """Optional: the name of the posed object (drawn by its shape in recordings)."""
+
+    @property
+    def stale(self) -> bool:
+        return self.quality is not None and self.quality.stale
+
+    def _check(self) -> None:
+        if self.quality is not None:
+            self.quality.check("ObjectPose.quality")
 
 
 class PlanRequest(Message, frozen=True):
@@ -242,6 +278,82 @@ class ErrorReply(Message, frozen=True):
     @staticmethod
     def of(exc: MessageError) -> "ErrorReply":
         return ErrorReply(exc.code, exc.detail)
+
+
+# ------------------------------------------------------------------ raw sensor streams (tracker issue)
+IMAGE_MAX_BYTES = 8 * 1024 * 1024
+IMAGE_MAX_SIDE_PX = 8192
+GYRO_MAX_RAD_S = 100.0
+
+
+class CameraImage(Message, frozen=True):
+    """One camera frame (``state/camera/image``): the encoded image and the intrinsics it was
+    taken with. ``stamp_s`` is the exposure time (mid-exposure), not the publication time."""
+
+    KIND: ClassVar[str] = "CameraImage"
+    stamp_s: Stamp
+    frame: Count
+    width: Annotated[int, Range(1, IMAGE_MAX_SIDE_PX)]
+    height: Annotated[int, Range(1, IMAGE_MAX_SIDE_PX)]
+    fx: Annotated[float, Range(1e-3)]
+    fy: Annotated[float, Range(1e-3)]
+    cx: float
+    cy: float
+    data: bytes
+    encoding: Annotated[str, OneOf(("jpeg", "png"))] = "jpeg"
+    dist: Vector = (0.0, 0.0, 0.0, 0.0, 0.0)
+    """OpenCV distortion coefficients (k1, k2, p1, p2, k3)."""
+    camera: str = "camera"
+
+    def _check(self) -> None:
+        if not 0 < len(self.data) <= IMAGE_MAX_BYTES:
+            raise MessageError(f"CameraImage.data: {len(self.data)} bytes, expected 1..{IMAGE_MAX_BYTES}", "bad_shape")
+        if len(self.dist) not in (4, 5, 8):
+            raise MessageError(f"CameraImage.dist: {len(self.dist)} coefficients, expected 4, 5 or 8", "bad_shape")
+
+
+class ImuSample(Message, frozen=True):
+    """One IMU sample (``state/imu``): the gyro (IMU frame, rad/s, the average rate over the
+    interval ending at ``stamp_s``) and, optionally, the device's own orientation estimate in its
+    own world frame (heading drifts). ``stamp_s`` is the measurement time."""
+
+    KIND: ClassVar[str] = "ImuSample"
+    stamp_s: Stamp
+    gyro_rad_s: tuple[float, float, float]
+    seq: Count = 0
+    quat_wxyz: tuple[float, float, float, float] | None = None
+    accel_m_s2: tuple[float, float, float] | None = None
+
+    def _check(self) -> None:
+        for i, w in enumerate(self.gyro_rad_s):
+            check_number(w, f"ImuSample.gyro_rad_s[{i}]", -GYRO_MAX_RAD_S, GYRO_MAX_RAD_S)
+        if self.quat_wxyz is not None:
+            q = self.quat_wxyz
+            check_vector(q, "ImuSample.quat_wxyz")
+            n = sum(x * x for x in q) ** 0.5
+            if abs(n - 1.0) > 1e-3:
+                raise MessageError(f"ImuSample.quat_wxyz: norm {n:.6g}, expected a unit quaternion", "bad_quaternion")
+        if self.accel_m_s2 is not None:
+            check_vector(self.accel_m_s2, "ImuSample.accel_m_s2")
+
+
+class TagDetections(Message, frozen=True):
+    """The tags the tracker found in one frame (``state/camera/image/tags``, for the recorder's
+    overlay on the image): ids, corners in pixels (x0, y0, ... x3, y3; OpenCV's corner order),
+    which ids the pose used, and the pose's reprojection RMS."""
+
+    KIND: ClassVar[str] = "TagDetections"
+    stamp_s: Stamp
+    """The frame's exposure time."""
+    ids: tuple[int, ...]
+    corners_px: tuple[tuple[float, float, float, float, float, float, float, float], ...]
+    used: tuple[int, ...] = ()
+    rms_px: NonNegative = 0.0
+
+    def _check(self) -> None:
+        check_length(self.corners_px, "TagDetections.corners_px", len(self.ids))
+        for i, c in enumerate(self.corners_px):
+            check_vector(c, f"TagDetections.corners_px[{i}]")
 
 
 # ------------------------------------------------------------------ project events
@@ -372,4 +484,5 @@ ALL_MESSAGES: tuple[type[Message], ...] = (
     RollerState, JointCommand, ObjectPose, PlanRequest, PlanReply, ManipulateRequest, ManipulateReply,
     ResetRequest, ResetReply, ErrorReply, ProgressEvent, PlanEvent, LogEvent, StopCommand, FaultRequest,
     EmulatorStatus, StatusRequest, SwapRequest, SwapReply,
+    CameraImage, ImuSample, TagDetections,
 )

@@ -33,7 +33,7 @@ from rg_lab import cli as lab_cli
 from rg_lab.eval import evaluate
 
 from . import clients, demo, view
-from .launcher import BACKEND_SERVICES, SERVICE_MODULES, HardwarePorts, Stack, backend_args, plan_stack
+from .launcher import BACKEND_SERVICES, SERVICE_MODULES, TRACKING_MODES, HardwarePorts, Stack, backend_args, plan_stack
 
 log = logging.getLogger("rg")
 
@@ -50,7 +50,8 @@ def cmd_up(args: argparse.Namespace) -> int:
         watch = None if not args.view else ("native" if os.environ.get("DISPLAY") else "web")
         try:
             plan = plan_stack(hand=args.hand, backend=args.backend, only=args.only, record=args.record, endpoint=args.listen,
-                              extra_args=backend_args(args.backend, run_dir, ports), view=watch)
+                              extra_args=backend_args(args.backend, run_dir, ports), view=watch,
+                              tracking=args.tracking)
         except ValueError as e:
             print(f"rg up: {e}", file=sys.stderr)
             return 2
@@ -142,6 +143,9 @@ def build_parser() -> argparse.ArgumentParser:
     up.add_argument("--view", action="store_true",
                     help="watch live: a native Rerun viewer when a display exists, else the web viewer "
                          "(http://127.0.0.1:9090, printed by the recorder)")
+    up.add_argument("--tracking", choices=TRACKING_MODES, default="truth",
+                    help="truth: the sim publishes the true object pose; tags-imu: the sim publishes camera images and IMU "
+                         "samples instead and the tracker fuses them into state/object_pose (default: %(default)s)")
     up.add_argument("--listen", default=DEFAULT_ROUTER_ENDPOINT, metavar="ENDPOINT", help="router endpoint (default: %(default)s)")
     up.add_argument("--alive-timeout", type=float, default=60.0, metavar="S", help="seconds to wait for every service's token")
     up.add_argument("--log-level", default="INFO")

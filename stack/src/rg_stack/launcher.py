@@ -97,6 +97,12 @@ def backend_args(backend: str, run_dir: str, ports: HardwarePorts = HardwarePort
     return {}
 
 
+TRACKING_MODES = ("truth", "tags-imu")
+"""``truth``: the sim publishes the true object pose; ``tags-imu``: it publishes camera images and
+IMU samples instead and the tracker fuses them into ``state/object_pose``."""
+TRACKING_ARGS = {"sim": ("--tracking", "tags-imu"), "tracker": ("--source", "tags-imu")}
+
+
 @dataclass
 class StackPlan:
     hand: str
@@ -118,11 +124,14 @@ def plan_stack(
     extra_args: dict[str, Sequence[str]] | None = None,
     python: str = sys.executable,
     view: str | None = None,
+    tracking: str = "truth",
 ) -> StackPlan:
     """Which processes ``rg up`` starts, with their command lines (pure). ``view``: also watch
     live, ``"native"`` (a spawned Rerun viewer) or ``"web"`` (the web viewer, for no display)."""
     if backend not in BACKEND_SERVICES:
         raise ValueError(f"unknown backend {backend!r}; use one of {sorted(BACKEND_SERVICES)}")
+    if tracking not in TRACKING_MODES:
+        raise ValueError(f"unknown tracking {tracking!r}; use one of {TRACKING_MODES}")
     if only:
         unknown = [n for n in only if n not in SERVICE_MODULES]
         if unknown:
@@ -130,6 +139,8 @@ def plan_stack(
         services = list(dict.fromkeys(only))
     else:
         services = list(BACKEND_SERVICES[backend])
+        if tracking == "tags-imu" and "tracker" not in services:
+            services.insert(1, "tracker")
         if record is not None or view is not None:
             services.append(RECORDER)
     extra_args = extra_args or {}
@@ -143,6 +154,8 @@ def plan_stack(
             argv += ["--out", record if record is not None else ""]
             if view is not None:  # "native": a spawned viewer; "web": the web viewer served on loopback
                 argv += ["--spawn"] if view == "native" else ["--serve-web"]
+        if tracking == "tags-imu":
+            argv += list(TRACKING_ARGS.get(name, ()))
         argv += list(extra_args.get(name, ()))
         plan.processes.append(ProcessSpec(name, tuple(argv)))
     plan.backend = backend

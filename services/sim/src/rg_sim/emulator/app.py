@@ -138,9 +138,9 @@ def run(node: ServiceNode, cfg: EmulatorConfig, hw_cfg: hw.HardwareConfig, fault
         while not node.stopping:
             stamp = time.time()
             pose = emu.object_pose()
-            pub_truth.put(ObjectPose(stamp, pose, TRUTH_SOURCE))
+            pub_truth.put(ObjectPose(stamp, pose, TRUTH_SOURCE, object=emu.sim.object_name))
             if pub_pose is not None:
-                pub_pose.put(ObjectPose(stamp, pose, POSE_SOURCE))
+                pub_pose.put(ObjectPose(stamp, pose, POSE_SOURCE, object=emu.sim.object_name))
             next_t += period
             wait = next_t - time.monotonic()
             if wait > 0:
