@@ -90,6 +90,13 @@ def build_parser() -> argparse.ArgumentParser:
 
 
 def main(argv: list[str] | None = None) -> int:
+    argv = list(sys.argv[1:] if argv is None else argv)
+    if argv[:1] == ["eval"] and "--steps" in argv[1:]:  # the primitive-step benchmark has its own options
+        from . import primitive_steps
+
+        rest = argv[1:]
+        rest.remove("--steps")
+        return primitive_steps.main(rest)
     args = build_parser().parse_args(argv)
     return args.func(args)
 

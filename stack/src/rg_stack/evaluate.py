@@ -354,6 +354,8 @@ def register(sub) -> None:
     e.add_argument("--processes", type=int, default=2)
     e.add_argument("--record", action=argparse.BooleanOptionalAction, default=True, help="Rerun recordings of pair 0 (default: on)")
     e.add_argument("--quick", action="store_true", help="CI size: cube and prism_w_handle, 1 pair, 1 repeat, 150 steps")
+    e.add_argument("--steps", action="store_true",
+                   help="run the primitive-step benchmark instead (rg_stack.primitive_steps; `rg eval --steps --help`)")
     e.set_defaults(func=cmd_eval)
 
 

@@ -26,6 +26,8 @@ class AimAndRollPolicy:
     goal: Pose
     config: ControllerConfig = ControllerConfig()
     use_contact_forces: bool = True
+    object_name: str | None = None
+    """The held object (its known shape feeds the controller's contact geometry)."""
     state: ControllerState | None = None
     termination: Termination = Termination.RUNNING
 
