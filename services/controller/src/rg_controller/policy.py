@@ -8,10 +8,12 @@ terminated; ``termination`` and ``steps`` then tell how it ended.
 
 from __future__ import annotations
 
+import functools
 from dataclasses import dataclass, field
 
 import numpy as np
 
+from rg_common.contact_geometry import BoxShape
 from rg_common.geometry import Pose
 
 from .core import ControllerConfig, ControllerState, Termination, init_state, step
@@ -19,6 +21,16 @@ from .core.execution import ExecutionConfig, next_waypoint
 
 CONTACT_FORCE_MIN_N = 0.05
 """A roller pressing with less than this normal force has lost contact."""
+
+
+@functools.cache
+def object_shape(name: str) -> BoxShape:
+    """The known object's convex parts as the core's contact-geometry data (from the sim's
+    object models; the same parts the simulation collides with)."""
+    from rg_sim.objects import object_model
+
+    parts = object_model(name).parts
+    return BoxShape.of([p.centre_m for p in parts], [p.half_m for p in parts], [p.round_m for p in parts])
 
 
 @dataclass
@@ -38,12 +50,14 @@ class AimAndRollPolicy:
     def __call__(self, obs) -> np.ndarray | None:
         if self.state is None:
             self.state = init_state(np.asarray(obs.targets, dtype=float))
+            self._shape = object_shape(self.object_name) if self.object_name else None
         pose = Pose(tuple(obs.object_pos_m), tuple(obs.object_quat_wxyz))
         lost = None
         forces = getattr(obs, "roller_forces_n", None)
         if self.use_contact_forces and forces is not None:
             lost = np.asarray(forces) < CONTACT_FORCE_MIN_N
-        targets, self.state, info = step(self.config, obs.joint_positions, pose, self.goal, self.state, contact_lost=lost)
+        targets, self.state, info = step(self.config, obs.joint_positions, pose, self.goal, self.state, contact_lost=lost,
+                                              shape=self._shape)
         self.termination = info.termination
         if info.termination.done:
             return None
@@ -65,6 +79,7 @@ class WaypointPolicy:
     config: ControllerConfig = ControllerConfig()
     use_contact_forces: bool = True
     execution: ExecutionConfig = ExecutionConfig()
+    object_name: str | None = None
     reached_waypoints: int = 0
     passed_waypoints: int = 0
     total_steps: int = 0
@@ -78,7 +93,8 @@ class WaypointPolicy:
     def __call__(self, obs) -> np.ndarray | None:
         while self._index is not None and self._index < len(self.waypoints):
             if self._current is None:
-                self._current = AimAndRollPolicy(self.waypoints[self._index], self.config, self.use_contact_forces)
+                self._current = AimAndRollPolicy(self.waypoints[self._index], self.config, self.use_contact_forces,
+                                                 self.object_name)
                 self._episode_start = self.total_steps
             targets = self._current(obs)
             if targets is not None:

@@ -209,3 +209,26 @@ def base_direction(kin: FingerKinematics, contact_points: np.ndarray) -> np.ndar
     """u_b: unit direction the base joint moves each contact point (palm: +z)."""
     u_b, _ = safe_normalize(base_motion(kin, contact_points), fallback=kin.pivot_axis)
     return u_b
+
+
+def contact_ik(kin: FingerKinematics, contact_points: np.ndarray, v_c: np.ndarray, pivot_pref: np.ndarray,
+               config: ControllerConfig) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """(base, pivot, roller) increments per finger whose roller material contact point moves by
+    v_c (damped least squares, 3 x 3 per finger).
+
+    Columns of J (displacement of the roller's material contact point per unit joint motion):
+    base z1 x (p_c - p_b) (palm: +z per m), pivot z2 x (p_c - p_r) (the drag: r sin(delta) per
+    radian, delta the contact's angle off the pivot axis), roller a x (p_c - p_r). Solved as
+    min |J x - v_c|^2 + |L (x - x_pref)|^2 with L = diag(base, pivot, roller damping in metres)
+    and x_pref = (0, ``pivot_pref``, 0): where the contact lies near the pivot axis (drag lever
+    below ~the pivot damping) the pivot follows the aim, elsewhere its drag is used as the
+    motion it is instead of disturbing the object."""
+    r = contact_points - kin.roller_centre
+    cols = np.stack([base_motion(kin, contact_points), cross(kin.pivot_axis, r), cross(kin.roller_axis, r)], axis=-1)
+    lam = np.array([config.ik_base_damping_m, config.ik_pivot_damping_m, config.ik_roller_damping_m]) ** 2
+    a = np.einsum("fji,fjk->fik", cols, cols) + np.diag(lam)[None, :, :]
+    pref = np.zeros((len(v_c), 3))
+    pref[:, 1] = pivot_pref
+    b = np.einsum("fji,fj->fi", cols, v_c) + lam[None, :] * pref
+    x = np.linalg.solve(a, b[..., None])[..., 0]
+    return x[:, 0], x[:, 1], x[:, 2]

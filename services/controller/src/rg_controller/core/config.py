@@ -131,6 +131,26 @@ class ControllerConfig:
     sphere_max_radius_m: float = 0.25
     """A fitted sphere larger than this is rejected (near-coplanar in disguise)."""
 
+    # ------------------------------------------------------------ contact model (ours)
+    contact_model: str = "sphere"
+    """"sphere": the paper's model (contacts on the sphere through the roller centres, rotation
+    about its centre). "shape": contacts at the closest points of the known object (its parts
+    passed to ``step``), posed at the tracked pose, to the roller spheres, with their surface
+    normals; the object turns about its tracked origin (the point the goal pose names)."""
+    shape_lost_margin_m: float = 0.004
+    """With the shape model: a roller whose surface is farther than this from the object's has
+    lost contact (the tracked pose is what the margin has to absorb)."""
+
+    contact_ik: bool = False
+    """Ours: base, pivot and roller increments from the contact-point IK (``aim_roll.contact_ik``):
+    the pivot's drag of the contact is part of the solution instead of a disturbance."""
+    ik_base_damping_m: float = 1e-4
+    ik_pivot_damping_m: float = 0.003
+    """Pivot damping of the IK (m per rad): below this drag lever the aim preference wins."""
+    ik_roller_damping_m: float = 1e-4
+    max_pivot_lead_rad: float = math.radians(20.0)
+    """IK mode: pivot targets accumulate like base and roller targets, within this of the measurement."""
+
     # ------------------------------------------------------------ contact loss
     lost_contact_margin_m: float = 0.015
     """A roller centre farther than r + this from the estimated object surface has lost

@@ -37,6 +37,7 @@ from dataclasses import dataclass, field, replace
 import numpy as np
 
 from rg_common import hand
+from rg_common.contact_geometry import BoxShape, sphere_contacts
 from rg_common.geometry import Pose, pose_errors, quat_to_matrix
 
 from . import aim_roll
@@ -44,7 +45,7 @@ from .config import ControllerConfig
 from .kinematics import BASE_IDX, IS_PALM, N_FINGERS, PIVOT_IDX, ROLLER_IDX, forward_kinematics, roller_axes
 from .sphere import SphereFit, SphereFitStatus, fit_sphere
 from .termination import Termination, TerminationTracker
-from .vec import EPS
+from .vec import EPS, cross
 
 _ZEROS3 = np.zeros((N_FINGERS, 3))
 _ZEROS = np.zeros(N_FINGERS)
@@ -147,9 +148,13 @@ def step(
     goal: Pose,
     state: ControllerState,
     contact_lost: np.ndarray | None = None,
+    shape: BoxShape | None = None,
 ) -> tuple[np.ndarray, ControllerState, StepInfo]:
     """One control step of aim-and-roll. ``contact_lost``: optional (4,) flags from the caller
-    (sim contacts, hardware effort), OR-ed with the geometric test."""
+    (sim contacts, hardware effort), OR-ed with the geometric test. ``shape``: the held
+    object's parts (object frame); with ``config.contact_model == "shape"`` the contacts are
+    the closest points of the object, posed at the tracked pose, to the roller spheres, and the
+    object turns about its tracked origin (else, and without a shape: the sphere model)."""
     q = np.asarray(joints, dtype=float)
     if q.shape != (hand.N_JOINTS,):
         raise ValueError(f"joints must have shape ({hand.N_JOINTS},), got {q.shape}")
@@ -181,7 +186,14 @@ def step(
     centre = fit.centre
 
     # contacts and desired contact motion
-    n_c, p_c = aim_roll.contact_geometry(kin, centre, r)
+    use_shape = shape is not None and config.contact_model == "shape"
+    if use_shape:
+        near = sphere_contacts(shape, rot, pose.position, kin.roller_centre, r)
+        n_c, p_c = -near.normal, near.point
+        centre = pose.position
+        shape_gap = near.distance_m
+    else:
+        n_c, p_c = aim_roll.contact_geometry(kin, centre, r)
     dp, dtheta, _, _ = aim_roll.desired_object_motion(config, pose, goal_v)
     v_c = aim_roll.contact_velocities(dp, dtheta, centre, p_c)
 
@@ -198,7 +210,9 @@ def step(
         if flags.shape != (N_FINGERS,):
             raise ValueError(f"contact_lost must have shape ({N_FINGERS},)")
         lost |= flags.astype(bool)
-    if radius_ref is not None:
+    if use_shape:
+        lost |= shape_gap > config.shape_lost_margin_m
+    elif radius_ref is not None:
         gap = np.linalg.norm(kin.roller_centre - tracked_centre[None, :], axis=1) - radius_ref
         lost |= gap > config.lost_contact_margin_m
 
@@ -209,23 +223,36 @@ def step(
     pivot_cmd = np.clip(pivot_cmd, hand.JOINT_LOWER[PIVOT_IDX], hand.JOINT_UPPER[PIVOT_IDX])
     pivot_cmd = np.where(lost, kin.pivot, pivot_cmd)
 
-    # roll, about the axis the roller will have at the commanded pivot
-    axis_cmd = roller_axes(kin.base, pivot_cmd)
-    d_roller, r_eff = aim_roll.roller_increment(axis_cmd, p_c, kin.roller_centre, v_r, config.min_roller_radius_m)
-    d_base = aim_roll.base_increment(kin, p_c, alpha, config.min_base_lever_m)
-
-    # per-step limits: one common factor keeps the fingers' contact motions consistent
     base_limit = np.where(IS_PALM, config.max_palm_step_m, config.max_base_step_rad)
-    ratio = np.maximum(np.abs(d_base) / base_limit, np.abs(d_roller) / config.max_roller_step_rad)
-    ratio = np.where(lost, 0.0, ratio)
-    scale = 1.0 / max(1.0, float(np.max(ratio)))
-    d_base, d_roller = d_base * scale, d_roller * scale
+    prev = state.targets if state.targets is not None and np.all(np.isfinite(state.targets)) else q
+    if config.contact_ik:
+        # contact-point IK (ours): base, pivot drag and roller spin together produce v_c; the
+        # aim enters as a soft preference on the pivot increment
+        d_base, d_pivot, d_roller = aim_roll.contact_ik(kin, p_c, v_c, pivot_cmd - kin.pivot, config)
+        r_eff = np.linalg.norm(cross(kin.roller_axis, p_c - kin.roller_centre), axis=-1)
+        ratio = np.maximum.reduce([np.abs(d_base) / base_limit, np.abs(d_roller) / config.max_roller_step_rad,
+                                   np.abs(d_pivot) / config.pivot_step_limit_rad])
+        ratio = np.where(lost, 0.0, ratio)
+        scale = 1.0 / max(1.0, float(np.max(ratio)))
+        d_base, d_roller, d_pivot = d_base * scale, d_roller * scale, d_pivot * scale
+        pivot_cmd = _clamp_lead(prev[PIVOT_IDX], np.where(lost, 0.0, d_pivot), kin.pivot, config.max_pivot_lead_rad)
+        pivot_cmd = np.clip(pivot_cmd, hand.JOINT_LOWER[PIVOT_IDX], hand.JOINT_UPPER[PIVOT_IDX])
+    else:
+        # roll, about the axis the roller will have at the commanded pivot
+        axis_cmd = roller_axes(kin.base, pivot_cmd)
+        d_roller, r_eff = aim_roll.roller_increment(axis_cmd, p_c, kin.roller_centre, v_r, config.min_roller_radius_m)
+        d_base = aim_roll.base_increment(kin, p_c, alpha, config.min_base_lever_m)
+
+        # per-step limits: one common factor keeps the fingers' contact motions consistent
+        ratio = np.maximum(np.abs(d_base) / base_limit, np.abs(d_roller) / config.max_roller_step_rad)
+        ratio = np.where(lost, 0.0, ratio)
+        scale = 1.0 / max(1.0, float(np.max(ratio)))
+        d_base, d_roller = d_base * scale, d_roller * scale
     close = np.where(IS_PALM, config.palm_close_step_m, config.close_step_rad)
     d_base = np.where(lost, close, d_base)
     d_roller = np.where(lost, 0.0, d_roller)
 
     # accumulate on the previous command, regulate the squeeze, clamp the lead over the measurement
-    prev = state.targets if state.targets is not None and np.all(np.isfinite(state.targets)) else q
     base_lead = np.where(IS_PALM, config.max_palm_lead_m, config.max_base_lead_rad)
     lead_ref = state.base_lead_ref
     if lead_ref is None:
