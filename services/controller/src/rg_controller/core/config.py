@@ -148,6 +148,8 @@ class ControllerConfig:
     ik_pivot_damping_m: float = 0.003
     """Pivot damping of the IK (m per rad): below this drag lever the aim preference wins."""
     ik_roller_damping_m: float = 1e-4
+    ik_aim_weight: float = 1.0
+    """Fraction of the aim's pivot increment the IK's pivot damping pulls toward (0: pure damped IK)."""
     max_pivot_lead_rad: float = math.radians(20.0)
     """IK mode: pivot targets accumulate like base and roller targets, within this of the measurement."""
 
@@ -156,6 +158,10 @@ class ControllerConfig:
     """A roller centre farther than r + this from the estimated object surface has lost
     contact. Generous: a cube's contact distance from its centre varies by ~14 mm between
     face centre and edge, which the sphere model cannot see."""
+    contact_loss_steps: int = 1
+    """Ours: hysteresis. A finger counts as having lost contact only after this many steps in a
+    row with a raw loss (force flag or geometric test); one step in contact resets it. The
+    sim's sampled roller force flips between 0 and ~2 N on alternate steps. 1: no hysteresis."""
     close_step_rad: float = math.radians(-0.3)
     """Base increment of a revolute finger that lost contact (their value; negative closes)."""
     palm_close_step_m: float = 0.0001

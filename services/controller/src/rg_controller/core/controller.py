@@ -66,6 +66,8 @@ class ControllerState:
     base_lead_ref: np.ndarray | None = None
     """Nominal squeeze: each base target's lead over its measured position at the first step
     (clipped to ``max_*_lead``); the squeeze regulation pulls the lead back toward it."""
+    lost_run: np.ndarray | None = None
+    """Per finger: consecutive steps with a raw contact loss (flag or geometry)."""
 
     @property
     def steps(self) -> int:
@@ -215,6 +217,9 @@ def step(
     elif radius_ref is not None:
         gap = np.linalg.norm(kin.roller_centre - tracked_centre[None, :], axis=1) - radius_ref
         lost |= gap > config.lost_contact_margin_m
+    # hysteresis (ours): a finger counts as lost only after contact_loss_steps raw losses in a row
+    lost_run = np.where(lost, (state.lost_run if state.lost_run is not None else np.zeros(N_FINGERS, dtype=int)) + 1, 0)
+    lost = lost_run >= max(1, config.contact_loss_steps)
 
     # aim (ties broken by the modelled pivot drag), turning no faster than the rolling needs
     drag_help = np.sum(aim_roll.pivot_drag(kin, p_c) * v_c, axis=1)
@@ -228,7 +233,8 @@ def step(
     if config.contact_ik:
         # contact-point IK (ours): base, pivot drag and roller spin together produce v_c; the
         # aim enters as a soft preference on the pivot increment
-        d_base, d_pivot, d_roller = aim_roll.contact_ik(kin, p_c, v_c, pivot_cmd - kin.pivot, config)
+        pref = (pivot_cmd - kin.pivot) * config.ik_aim_weight
+        d_base, d_pivot, d_roller = aim_roll.contact_ik(kin, p_c, v_c, pref, config)
         r_eff = np.linalg.norm(cross(kin.roller_axis, p_c - kin.roller_centre), axis=-1)
         ratio = np.maximum.reduce([np.abs(d_base) / base_limit, np.abs(d_roller) / config.max_roller_step_rad,
                                    np.abs(d_pivot) / config.pivot_step_limit_rad])
@@ -276,7 +282,7 @@ def step(
     if not (np.all(np.isfinite(targets)) and _info_finite(info)):
         return _hold(q, state, tracker, "internal non-finite value", e_p, e_q)
     new_state = ControllerState(targets=targets, tracker=tracker, sphere_offset_obj_m=offset, sphere_radius_m=radius_ref,
-                                base_lead_ref=lead_ref)
+                                base_lead_ref=lead_ref, lost_run=lost_run)
     return targets, new_state, info
 
 
