@@ -154,3 +154,33 @@ def test_coincident_roller_centres_do_not_break_a_step(monkeypatch):
                                     Pose.of([0.02, 0, 0], [0.9, 0.3, 0, 0]), init_state())
         _finite_output(targets, state, info)
         assert info.sphere.status.value == "degenerate"
+
+
+@pytest.mark.filterwarnings("error")
+def test_shape_contacts_never_give_nan():
+    """The shape model with degenerate contacts: roller centres inside the object, at a part's
+    centre, on its surface, far away; sharp and rounded parts; zero errors."""
+    from rg_common.contact_geometry import BoxShape
+
+    from rg_controller.core import forward_kinematics as fk
+
+    shapes = [BoxShape.of([[0, 0, 0]], [[0.034, 0.034, 0.034]], [0.008]),
+              BoxShape.of([[0, 0, -0.03], [0.03, 0, 0]], [[0.034, 0.034, 0.004], [0.004, 0.034, 0.03]]),
+              BoxShape.of([[0, 0, 0]], [[0.0, 0.0, 0.0]])]  # a point
+    rng = np.random.default_rng(51)
+    cfg = ControllerConfig()
+    assert cfg.contact_model == "shape" and cfg.contact_ik
+    for k in range(150):
+        q = nominal_joints() if k % 2 else random_joints(rng)
+        centres = fk(q).roller_centre
+        if k % 5 == 0:
+            pos = centres[k % 4]  # the object's origin at a roller centre
+        else:
+            pos = rng.uniform(-0.03, 0.03, 3)
+        pose = Pose.of(pos, random_quat(rng))
+        goal = pose if k % 4 == 0 else Pose.of(pos + rng.uniform(-0.01, 0.01, 3), random_quat(rng))
+        state = init_state()
+        for _ in range(3):
+            targets, state, info = step(cfg, q, pose, goal, state, shape=shapes[k % 3])
+            _finite_output(targets, state, info)
+            assert not info.hold or info.termination.done

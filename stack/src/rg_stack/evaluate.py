@@ -214,7 +214,7 @@ def _run_trial(job: dict) -> dict:
         goal = Pose.of(job["goal"]["pos_m"], job["goal"]["quat_wxyz"])
         wps = tuple(Pose.of(w["pos_m"], w["quat_wxyz"]) for w in job["waypoints"])
         cfg = ControllerConfig(max_steps=job["steps_per_waypoint"])
-        policy = WaypointPolicy(wps, cfg, execution=ExecutionConfig(job["on_waypoint_failure"]))
+        policy = WaypointPolicy(wps, cfg, execution=ExecutionConfig(job["on_waypoint_failure"]), object_name=job["object"])
         budget = job["steps_per_waypoint"] * len(wps) + 1
         traj = run_episode(sim, EpisodeSpec(job["object"], start, seed=job["sim_seed"], steps=budget), policy)
     finally:

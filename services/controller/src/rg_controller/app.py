@@ -50,6 +50,17 @@ from rg_common.messages import (
 from rg_common.runtime import ServiceNode
 
 from .core import ControllerConfig, Termination, init_state, step
+
+
+def known_shape(name: str):
+    """The named object's convex parts for the core's contact geometry, or None (unknown name,
+    or the object models not installed: the core then uses the sphere model)."""
+    try:
+        from .policy import object_shape
+
+        return object_shape(name)
+    except (ImportError, KeyError):
+        return None
 from .core.execution import ExecutionConfig, WaypointFailure, next_waypoint
 
 log = logging.getLogger("rg.controller")
@@ -181,6 +192,7 @@ class ControllerApp:
         except _Holding as e:
             raise MessageError(f"cannot start: {e}", "unavailable") from None
         start = pose0.pose
+        self._shape = known_shape(req.object)
         if req.use_planner:
             plan = self._ask_plan(req.object, start, req.goal)
             if plan is None or (not plan.found and not self.cfg.straight_without_plan):
@@ -294,7 +306,8 @@ class ControllerApp:
                 continue  # the hand publishes faster than the control rate
             last_stamp = rollers.stamp_s
             pose = obj.pose
-            targets, state, info = step(self.core, rollers.as_array(), pose, goal, state)
+            targets, state, info = step(self.core, rollers.as_array(), pose, goal, state,
+                                        shape=getattr(self, "_shape", None))
             if info.termination.done:
                 return info.termination, state.steps, pose
             if not info.hold:

@@ -40,7 +40,7 @@ class GoalTable:
     config: ControllerConfig = ControllerConfig()
 
     def __call__(self, spec) -> AimAndRollPolicy:
-        return AimAndRollPolicy(self.goals[spec.seed], self.config)
+        return AimAndRollPolicy(self.goals[spec.seed], self.config, object_name=spec.object_name)
 
 
 def make_pairs_for(objects: list[str], seed: int, first_id: int = 0) -> list[tuple[str, int, Pose, Pose]]:

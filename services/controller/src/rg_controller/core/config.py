@@ -108,6 +108,9 @@ class ControllerConfig:
     finger A lost its grip while B and C sat at the lead clamp, and the turn took up to 550
     steps instead of ~350. 0 restores pure accumulation (the authors' scaling)."""
 
+    squeeze_symmetric: bool = False
+    """Ours: the squeeze regulation also pulls a squeeze above the nominal back (same leak)."""
+
     # ------------------------------------------------------------ numerical guards
     min_roller_radius_m: float = 0.25 * ROLLER_RADIUS_M
     """r_eff (contact distance from the roller axis) is regularised below this: the roller
@@ -132,8 +135,10 @@ class ControllerConfig:
     """A fitted sphere larger than this is rejected (near-coplanar in disguise)."""
 
     # ------------------------------------------------------------ contact model (ours)
-    contact_model: str = "sphere"
-    """"sphere": the paper's model (contacts on the sphere through the roller centres, rotation
+    contact_model: str = "shape"
+    """Default "shape" (ours; primitive-step benchmark, tuning seeds, with ``contact_ik``: 91.7 %
+    success against 65.3 % for the paper's sphere model; the sphere model with the IK: 72 % on
+    8 starts per object; the shape model without the IK: 65.7 %). "sphere": the paper's model (contacts on the sphere through the roller centres, rotation
     about its centre). "shape": contacts at the closest points of the known object (its parts
     passed to ``step``), posed at the tracked pose, to the roller spheres, with their surface
     normals; the object turns about its tracked origin (the point the goal pose names)."""
@@ -141,15 +146,26 @@ class ControllerConfig:
     """With the shape model: a roller whose surface is farther than this from the object's has
     lost contact (the tracked pose is what the margin has to absorb)."""
 
-    contact_ik: bool = False
+    contact_ik: bool = True
     """Ours: base, pivot and roller increments from the contact-point IK (``aim_roll.contact_ik``):
-    the pivot's drag of the contact is part of the solution instead of a disturbance."""
+    the pivot's drag of the contact is part of the solution instead of a disturbance. Measured
+    (primitive steps, tuning seeds, shape contacts): an 11-degree turn of the cube with the
+    aim-and-roll split turned the object 0.5 deg per step *against* the commanded 0.17 deg
+    (pivots swinging at 2-3 deg per step with contacts 20-47 deg off their axes); with the IK
+    success went from 65.7 % to 91.7 %, median unwanted motion from 2.4 / 1.4 mm and 3.5 / 3.9 deg
+    (turns / shifts) to 1.2 / 0.6 mm and 1.6 / 1.4 deg. False: the paper's eqs. 2-4 split."""
     ik_base_damping_m: float = 1e-4
     ik_pivot_damping_m: float = 0.003
-    """Pivot damping of the IK (m per rad): below this drag lever the aim preference wins."""
+    """Pivot damping of the IK (m per rad): below this drag lever the aim preference wins.
+    Tuning seeds: 1 mm 86.7 %, 3 mm 91.7 %, 6 mm 87.0 %."""
     ik_roller_damping_m: float = 1e-4
     ik_aim_weight: float = 1.0
-    """Fraction of the aim's pivot increment the IK's pivot damping pulls toward (0: pure damped IK)."""
+    """Fraction of the aim's pivot increment the IK's pivot damping pulls toward (0: pure damped
+    IK). Tuning seeds: 0 88.0 %, 0.5 89.3 %, 1 91.7 %."""
+    ik_tie_free_rad: float = 0.3
+    """IK mode: where the aim lies within this of 90 deg from the pivot (where its sense flips on
+    noise, and the pivot was pulled back and forth) the pivot has no aim preference: pure IK
+    there. 0: off. Tuning seeds: 0 91.7 %, 0.3 93.0 %, 0.7 91.3 %."""
     max_pivot_lead_rad: float = math.radians(20.0)
     """IK mode: pivot targets accumulate like base and roller targets, within this of the measurement."""
 
@@ -174,7 +190,7 @@ class ControllerConfig:
     drop_pos_jump_m: float = 0.006
     drop_rot_jump_rad: float = math.radians(11.0)
     drop_window_steps: int = 5
-    stuck_window_steps: int = 150
+    stuck_window_steps: int = 400
     """Stuck: the progress metric e_p/reach_pos_tol + e_q/reach_ori_tol has not improved by
     ``stuck_min_improvement`` on its best value for this many control steps (1.5 s; our choice;
     the authors have no stuck test, only the 600-step budget) and is not recovering (below).
@@ -182,7 +198,9 @@ class ControllerConfig:
     roller by up to ~180 deg at the turning-radius-limited rate (~0.03 rad per step at
     0.1 mm of rolling per step) takes ~100 steps, during which the pivot drag can hold the
     object away from the goal (the cube's +y translation with the command 70 % of a period
-    late was cut at step 100 and reaches the goal at step 155)."""
+    late was cut at step 100 and reaches the goal at step 155). Raised from 150 to 400 with the
+    IK (primitive steps, tuning seeds: 93.0 % -> 94.7 %; slow final approaches that had been cut
+    at step 151 at 5.1-5.4 mm or e_q 0.050-0.052 now reach the tolerance)."""
     stuck_min_improvement: float = 0.2
     stuck_trend_steps: int = 50
     """...and it is not ``stuck_min_improvement`` below its value this many steps ago. Without

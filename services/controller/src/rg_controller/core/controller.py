@@ -68,6 +68,7 @@ class ControllerState:
     (clipped to ``max_*_lead``); the squeeze regulation pulls the lead back toward it."""
     lost_run: np.ndarray | None = None
     """Per finger: consecutive steps with a raw contact loss (flag or geometry)."""
+    """Per finger: consecutive steps with a raw contact loss (flag or geometry)."""
 
     @property
     def steps(self) -> int:
@@ -234,6 +235,8 @@ def step(
         # contact-point IK (ours): base, pivot drag and roller spin together produce v_c; the
         # aim enters as a soft preference on the pivot increment
         pref = (pivot_cmd - kin.pivot) * config.ik_aim_weight
+        if config.ik_tie_free_rad > 0:  # near the 90-degree tie the aim has no sense: pure IK there
+            pref = np.where(np.abs(pivot_goal - kin.pivot) > 0.5 * math.pi - config.ik_tie_free_rad, 0.0, pref)
         d_base, d_pivot, d_roller = aim_roll.contact_ik(kin, p_c, v_c, pref, config)
         r_eff = np.linalg.norm(cross(kin.roller_axis, p_c - kin.roller_centre), axis=-1)
         ratio = np.maximum.reduce([np.abs(d_base) / base_limit, np.abs(d_roller) / config.max_roller_step_rad,
@@ -266,7 +269,8 @@ def step(
     leak = np.where(lost, 0.0, config.squeeze_leak_per_step)  # a finger that lost contact just closes
     pull = kin.base + lead_ref - prev[BASE_IDX]
     closing = np.where(IS_PALM, 1.0, -1.0)  # the direction in which a base target squeezes
-    pull = np.where(pull * closing > 0, pull, 0.0)  # only a squeeze below the nominal is pulled back
+    if not config.squeeze_symmetric:
+        pull = np.where(pull * closing > 0, pull, 0.0)  # only a squeeze below the nominal is pulled back
     d_base = d_base + leak * pull
     base_cmd = _clamp_lead(prev[BASE_IDX], d_base, kin.base, base_lead)
     roller_cmd = _clamp_lead(prev[ROLLER_IDX], d_roller, kin.roller, config.max_roller_lead_rad)

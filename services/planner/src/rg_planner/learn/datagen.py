@@ -82,7 +82,7 @@ class GoalFactory:
         from rg_controller.core import ControllerConfig
         from rg_controller.policy import AimAndRollPolicy
 
-        return AimAndRollPolicy(self.goals[spec.seed], ControllerConfig(max_steps=self.max_steps))
+        return AimAndRollPolicy(self.goals[spec.seed], ControllerConfig(max_steps=self.max_steps), object_name=spec.object_name)
 
 
 @dataclass(frozen=True)

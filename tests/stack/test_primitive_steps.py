@@ -1,0 +1,55 @@
+"""``rg eval --steps``: a handful of primitive steps per object in the sim (the controller with
+its default, shape-aware contact geometry), the unwanted-motion measure, and the command end
+to end (resume, refusal of other settings)."""
+
+from __future__ import annotations
+
+import json
+import math
+
+import numpy as np
+import pytest
+
+from rg_common.geometry import Pose, quat_from_axis_angle, quat_mul
+from rg_stack import primitive_steps as ps
+
+SEED = 7
+"""Neither the tuning (1) nor the reporting (2) set."""
+
+
+def test_unwanted_motion_closed_forms():
+    start = Pose.of([0.001, 0.002, -0.003], quat_from_axis_angle([0, 1, 1], 0.4))
+    u = np.array([1.0, 0.0, 0.0])
+    # a shift 2 mm too far and 3 mm sideways, turned by 5 deg
+    end = Pose.of(start.position + [0.008, 0.003, 0.0], quat_mul(quat_from_axis_angle([0, 0, 1], math.radians(5)), start.quat))
+    mm, deg = ps.unwanted_motion("trans", start, end, u, math.radians(11), 0.006)
+    assert mm == pytest.approx(math.hypot(3.0, 2.0)) and deg == pytest.approx(5.0)
+    # a turn about x by 13 deg (2 too far) plus 4 deg about z, moved 1 mm
+    q = quat_mul(quat_from_axis_angle([0, 0, 1], math.radians(4)), quat_from_axis_angle(u, math.radians(13)))
+    end = Pose.of(start.position + [0.0, 0.0, 0.001], quat_mul(q, start.quat))
+    mm, deg = ps.unwanted_motion("rot", start, end, u, math.radians(11), 0.006)
+    assert mm == pytest.approx(1.0)
+    assert 4.0 < deg < 4.8  # hypot(~4, 2), the composition is not exactly additive
+
+
+@pytest.mark.parametrize("obj", ps.OBJECTS)
+def test_primitive_steps_in_the_sim(obj):
+    (case,) = ps.draw_cases(obj, 1, SEED, math.radians(11), 0.006)
+    for kind in ps.KINDS:
+        row = ps.run_case(case, kind, {}, math.radians(11), 0.006)
+        assert row["grasp_ok"] and row["healthy"]
+        assert row["success"], row
+        assert row["unwanted_mm"] < 3.0 and row["unwanted_deg"] < 4.0, row
+
+
+def test_command_resumes_and_refuses_other_settings(tmp_path):
+    out = tmp_path / "steps"
+    argv = ["--objects", "cube", "--kinds", "trans", "--starts", "1", "--seed", str(SEED), "--out", str(out)]
+    assert ps.main(argv) == 0
+    rows = [json.loads(x) for x in (out / "results.jsonl").read_text().splitlines()]
+    assert [r["key"] for r in rows] == ["cube/trans/0"]
+    assert ps.main(argv) == 0  # resumed: nothing new
+    assert len((out / "results.jsonl").read_text().splitlines()) == 1
+    assert ps.main(argv[:-2] + ["--set", "contact_ik=0", "--out", str(out)]) == 2
+    summary = json.loads((out / "summary.json").read_text())
+    assert summary[0]["object"] == "cube" and summary[0]["episodes"] == 1
