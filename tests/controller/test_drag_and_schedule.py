@@ -167,8 +167,14 @@ def _line(xs):
     return [Pose.of([x, 0.0, 0.0], [1, 0, 0, 0]) for x in xs]
 
 
+STUCK_CFG = replace(CFG, stuck_window_steps=150)
+"""The recovery clause is tested with a window shorter than the way back (the default window,
+400 steps since the contact-point IK, outlasts this whole sequence)."""
+
+
 def test_an_object_coming_back_from_a_disturbance_is_not_stuck():
     # carried 6 mm away from the goal in 60 steps, then back at 0.05 mm per step
+    CFG = STUCK_CFG
     away = [-0.0001 * k for k in range(60)]
     back = [away[-1] + 0.00005 * k for k in range(1, 400)]
     status, k = classify_sequence(CFG, _line(away + back), GOAL)
@@ -180,6 +186,7 @@ def test_an_object_coming_back_from_a_disturbance_is_not_stuck():
 
 
 def test_drifting_away_or_stalling_after_a_disturbance_is_still_stuck():
+    CFG = STUCK_CFG
     away = [-0.0001 * k for k in range(60)]
     stall = [away[-1]] * 300
     status, k = classify_sequence(CFG, _line(away + stall), GOAL)

@@ -51,10 +51,11 @@ def test_a_rotation_jump_over_11_degrees_is_a_drop():
 
 
 def test_no_progress_for_the_window_is_stuck():
-    poses = [_pose(0.0, 0.0)] * 300
+    n = CFG.stuck_window_steps + 150
+    poses = [_pose(0.0, 0.0)] * n
     assert classify_sequence(CFG, poses, GOAL) == (Termination.STUCK, CFG.stuck_window_steps)
     # tiny progress below the threshold is still stuck
-    creep = [_pose(1e-7 * k, 0.0) for k in range(300)]
+    creep = [_pose(1e-7 * k, 0.0) for k in range(n)]
     assert classify_sequence(CFG, creep, GOAL)[0] is Termination.STUCK
 
 
