@@ -212,7 +212,7 @@ def base_direction(kin: FingerKinematics, contact_points: np.ndarray) -> np.ndar
 
 
 def contact_ik(kin: FingerKinematics, contact_points: np.ndarray, v_c: np.ndarray, pivot_pref: np.ndarray,
-               config: ControllerConfig) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+               config: ControllerConfig, pivot_damping_m: np.ndarray | None = None) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
     """(base, pivot, roller) increments per finger whose roller material contact point moves by
     v_c (damped least squares, 3 x 3 per finger).
 
@@ -225,10 +225,14 @@ def contact_ik(kin: FingerKinematics, contact_points: np.ndarray, v_c: np.ndarra
     motion it is instead of disturbing the object."""
     r = contact_points - kin.roller_centre
     cols = np.stack([base_motion(kin, contact_points), cross(kin.pivot_axis, r), cross(kin.roller_axis, r)], axis=-1)
-    lam = np.array([config.ik_base_damping_m, config.ik_pivot_damping_m, config.ik_roller_damping_m]) ** 2
-    a = np.einsum("fji,fjk->fik", cols, cols) + np.diag(lam)[None, :, :]
-    pref = np.zeros((len(v_c), 3))
+    n = len(v_c)
+    lam = np.empty((n, 3))
+    lam[:, 0], lam[:, 2] = config.ik_base_damping_m, config.ik_roller_damping_m
+    lam[:, 1] = config.ik_pivot_damping_m if pivot_damping_m is None else pivot_damping_m
+    lam = lam ** 2
+    a = np.einsum("fji,fjk->fik", cols, cols) + lam[:, :, None] * np.eye(3)[None]
+    pref = np.zeros((n, 3))
     pref[:, 1] = pivot_pref
-    b = np.einsum("fji,fj->fi", cols, v_c) + lam[None, :] * pref
+    b = np.einsum("fji,fj->fi", cols, v_c) + lam * pref
     x = np.linalg.solve(a, b[..., None])[..., 0]
     return x[:, 0], x[:, 1], x[:, 2]

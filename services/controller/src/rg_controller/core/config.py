@@ -162,10 +162,15 @@ class ControllerConfig:
     ik_aim_weight: float = 1.0
     """Fraction of the aim's pivot increment the IK's pivot damping pulls toward (0: pure damped
     IK). Tuning seeds: 0 88.0 %, 0.5 89.3 %, 1 91.7 %."""
-    ik_tie_free_rad: float = 0.3
-    """IK mode: where the aim lies within this of 90 deg from the pivot (where its sense flips on
-    noise, and the pivot was pulled back and forth) the pivot has no aim preference: pure IK
-    there. 0: off. Tuning seeds: 0 91.7 %, 0.3 93.0 %, 0.7 91.3 %."""
+    ik_reaim_rad: float = 0.5
+    """IK mode: a pivot farther than this from its aim re-aims (its damping rises to
+    ``ik_reaim_damping_m``, so it follows the aim) while base and spin take what they can of its
+    drag. 0: off. Without it the damped IK settles where the pivot's drag opposes its aim (the
+    cube's 1 cm +y shift from the centre: fingers B and C, 30 deg off axis, stop at pivot
+    ~40 deg with the aim at ~90 deg, stuck; 3 of the 6 acceptance cases stuck). Tuning seeds:
+    off 94.7 %, 0.5 rad 96.3 %, 0.8 rad 92.7 % (with a sticky aim sense: 0.5 96.0 %, 0.65
+    95.7 %); it costs unwanted motion (median 1.1 -> 1.5 mm and 1.5 -> 2.6 deg on turns)."""
+    ik_reaim_damping_m: float = 0.05
     max_pivot_lead_rad: float = math.radians(20.0)
     """IK mode: pivot targets accumulate like base and roller targets, within this of the measurement."""
 
@@ -192,7 +197,7 @@ class ControllerConfig:
     drop_window_steps: int = 5
     stuck_window_steps: int = 400
     """Stuck: the progress metric e_p/reach_pos_tol + e_q/reach_ori_tol has not improved by
-    ``stuck_min_improvement`` on its best value for this many control steps (1.5 s; our choice;
+    ``stuck_min_improvement`` on its best value for this many control steps (4 s; our choice;
     the authors have no stuck test, only the 600-step budget) and is not recovering (below).
     Was 100. It must outlast the longest legitimate transient without progress: re-aiming a
     roller by up to ~180 deg at the turning-radius-limited rate (~0.03 rad per step at

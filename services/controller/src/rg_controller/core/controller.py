@@ -235,9 +235,11 @@ def step(
         # contact-point IK (ours): base, pivot drag and roller spin together produce v_c; the
         # aim enters as a soft preference on the pivot increment
         pref = (pivot_cmd - kin.pivot) * config.ik_aim_weight
-        if config.ik_tie_free_rad > 0:  # near the 90-degree tie the aim has no sense: pure IK there
-            pref = np.where(np.abs(pivot_goal - kin.pivot) > 0.5 * math.pi - config.ik_tie_free_rad, 0.0, pref)
-        d_base, d_pivot, d_roller = aim_roll.contact_ik(kin, p_c, v_c, pref, config)
+        damping = None
+        if config.ik_reaim_rad > 0:  # far from its aim the pivot re-aims; base and spin take its drag
+            far = np.abs(pivot_goal - kin.pivot) > config.ik_reaim_rad
+            damping = np.where(far, config.ik_reaim_damping_m, config.ik_pivot_damping_m)
+        d_base, d_pivot, d_roller = aim_roll.contact_ik(kin, p_c, v_c, pref, config, damping)
         r_eff = np.linalg.norm(cross(kin.roller_axis, p_c - kin.roller_centre), axis=-1)
         ratio = np.maximum.reduce([np.abs(d_base) / base_limit, np.abs(d_roller) / config.max_roller_step_rad,
                                    np.abs(d_pivot) / config.pivot_step_limit_rad])
