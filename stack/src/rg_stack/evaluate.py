@@ -195,6 +195,27 @@ def _plan_one(job: tuple) -> dict:
 _SIM: dict = {}
 
 
+def apply_friction_scale(sim, scale: float):
+    """Scale the roller-object friction of the pair; returns a function that undoes it.
+
+    MuJoCo takes the larger friction of two geoms of equal priority, and the rollers' is 1.0, so
+    scaling only the object's geoms changed nothing below 1 (issue 13: 34 of 46 repeats with a
+    scale <= 1 equal to repeat 0 within 1 um). The object's geoms get a higher priority, so the
+    pair uses the object's (scaled) friction; all geoms share solref, solimp and condim, so at
+    scale 1 the physics is unchanged."""
+    geoms = list(sim.object_geoms)
+    friction = sim.model.geom_friction[geoms].copy()
+    priority = sim.model.geom_priority[geoms].copy()
+    sim.model.geom_friction[geoms] = friction * scale
+    sim.model.geom_priority[geoms] = priority + 1
+
+    def restore() -> None:
+        sim.model.geom_friction[geoms] = friction
+        sim.model.geom_priority[geoms] = priority
+
+    return restore
+
+
 def _run_trial(job: dict) -> dict:
     from rg_controller.core import ControllerConfig
     from rg_controller.core.execution import ExecutionConfig
@@ -206,9 +227,7 @@ def _run_trial(job: dict) -> dict:
     if sim is None:
         sim = _SIM["sim"] = HandSim(job["object"])
     sim.load(job["object"])
-    geoms = list(sim.object_geoms)
-    base = sim.model.geom_friction[geoms].copy()
-    sim.model.geom_friction[geoms] = base * job["friction_scale"]
+    restore = apply_friction_scale(sim, job["friction_scale"])
     try:
         start = Pose.of(job["start"]["pos_m"], job["start"]["quat_wxyz"])
         goal = Pose.of(job["goal"]["pos_m"], job["goal"]["quat_wxyz"])
@@ -218,7 +237,7 @@ def _run_trial(job: dict) -> dict:
         budget = job["steps_per_waypoint"] * len(wps) + 1
         traj = run_episode(sim, EpisodeSpec(job["object"], start, seed=job["sim_seed"], steps=budget), policy)
     finally:
-        sim.model.geom_friction[geoms] = base
+        restore()
     final = Pose.of(traj.object_pos_m[-1], traj.object_quat_wxyz[-1])
     e_p, e_q = pose_errors(goal, final)
     row = {k: job[k] for k in ("key", "object", "pair", "repeat", "condition", "friction_scale", "sim_seed", "plan_found")}
