@@ -35,8 +35,18 @@ found on the acceptance cases in the MuJoCo simulation (cube at the workspace ce
 * Final-approach gain schedule (``approach_gain_boost`` and the two floors): no exponential
   crawl over the last stretch to the tolerance.
 * Stuck test: a recovery clause (``stuck_trend_steps``) and a 150-step window.
-Rotation stays about the sphere centre (the authors' choice; rotating about the tracked origin
-made no difference on the acceptance cases or the random pairs).
+
+Since issue 13 (defaults; ``docs/manipulation.md``, measured on the primitive-step benchmark):
+
+* Contacts from the object's known shape (``step(..., shape=BoxShape)``, the closest points of
+  the object at its tracked pose to the roller spheres, ``rg_common.contact_geometry``); the
+  object turns about its tracked origin. The sphere model stays as ``contact_model="sphere"``
+  (and is what runs when no shape is passed).
+* Contact-point IK (``aim_roll.contact_ik``): base, pivot and roller increments from one damped
+  least-squares solve per finger, the pivot's drag being part of the motion; the aim is a soft
+  preference on the pivot, followed outright by a pivot far from it (``ik_reaim_rad``). Pivot
+  targets then accumulate like base and roller targets (``max_pivot_lead_rad``).
+* Optional contact-loss hysteresis (``contact_loss_steps``).
 """
 
 from .aim_roll import (

@@ -5,7 +5,8 @@ measured joint positions (``hand.JOINT_NAMES`` order) and the tracked object pos
 position targets for one control step. Pure: the state is an immutable value passed in and
 returned; no clock, no RNG, no I/O.
 
-Targets. Pivots are set absolutely (the aim, at most ``pivot_step_limit_rad`` and at most
+Targets (with ``contact_ik``, the default, pivots accumulate like the others, see
+``aim_roll.contact_ik``; the rest of this paragraph describes the paper's split). Pivots are set absolutely (the aim, at most ``pivot_step_limit_rad`` and at most
 |v_r| / ``pivot_turn_radius_m`` from the measured pivot). Base and roller targets *accumulate*
 from the previous command, as the authors' action scaling does, so the grasp squeeze (the base
 target's lead over the measured angle) survives from step to step; increments never push a
