@@ -184,6 +184,12 @@ def main(argv: list[str] | None = None) -> int:
     argv = sys.argv[1:] if argv is None else list(argv)
     if argv[:1] == ["lab"]:  # its own tree: every flag after `lab` is the lab command's
         return lab_cli.main(argv[1:])
+    if argv[:1] == ["eval"] and "--steps" in argv[1:]:  # the primitive-step benchmark has its own options
+        from rg_lab.eval import primitive_steps
+
+        rest = argv[1:]
+        rest.remove("--steps")
+        return primitive_steps.main(rest)
     args = build_parser().parse_args(argv)
     return args.func(args)
 

@@ -83,6 +83,8 @@ def add_arguments(e: argparse.ArgumentParser) -> None:
     e.add_argument("--processes", type=int, default=2)
     e.add_argument("--record", action=argparse.BooleanOptionalAction, default=True, help="Rerun recordings of pair 0 (default: on)")
     e.add_argument("--quick", action="store_true", help="CI size: cube and prism_w_handle, 1 pair, 1 repeat, 150 steps")
+    e.add_argument("--steps", action="store_true",
+                   help="run the primitive-step benchmark instead (rg_lab.eval.primitive_steps; `rg eval --steps --help`)")
 
 
 def cmd_eval(args: argparse.Namespace) -> int:

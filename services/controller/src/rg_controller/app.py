@@ -37,6 +37,7 @@ import zenoh
 
 from rg_common import codec, hand, keys
 from rg_common.clock import hand_time
+from rg_common.contact_geometry import BoxShape, object_shape
 from rg_common.errors import MessageError
 from rg_common.geometry import Pose, pose_errors
 from rg_common.latest import Latest
@@ -55,6 +56,15 @@ from rg_common.runtime import ServiceNode
 
 from .core import ControllerConfig, Termination
 from .core.execution import ExecutionConfig, WaypointFailure, WaypointRun
+
+
+def known_shape(name: str | None) -> BoxShape | None:
+    """The named object's convex parts for the core's contact geometry (``rg_common``), or None
+    for an unknown object (the core then uses the sphere model)."""
+    try:
+        return object_shape(name) if name else None
+    except KeyError:
+        return None
 
 log = logging.getLogger("rg.controller")
 HAND_BACKENDS = ("sim", "hand_io")
@@ -206,7 +216,7 @@ class ControllerApp:
         else:
             waypoints = (req.goal,)
             reported = (start, req.goal)
-        return self._drive(waypoints, reported, deadline)
+        return self._drive(waypoints, reported, deadline, req.object)
 
     def _ask_plan(self, obj: str, start: Pose, goal: Pose) -> PlanReply | None:
         assert self.node.session is not None
@@ -243,12 +253,13 @@ class ControllerApp:
                     raise
                 self.rollers.wait_newer(self.rollers.count, 0.05)
 
-    def _drive(self, waypoints: tuple[Pose, ...], reported: tuple[Pose, ...], deadline: float) -> ManipulateReply:
+    def _drive(self, waypoints: tuple[Pose, ...], reported: tuple[Pose, ...], deadline: float,
+               object_name: str | None = None) -> ManipulateReply:
         """Drive through ``waypoints`` (the goal last) with the core's executor
         (``core.execution.WaypointRun``, the one the batch evaluation runs), one step per
         control period of the hand's clock (``stamp_s``): a waypoint that cannot be reached
         (stuck, timed out) is passed on the way to the goal; the goal's episode decides success."""
-        run = WaypointRun(waypoints, self.core, self.cfg.execution)
+        run = WaypointRun(waypoints, self.core, self.cfg.execution, shape=known_shape(object_name))
         n = len(waypoints)
         self._progress("start", 0, n, waypoints[-1], None, 0)
         count = self.rollers.count

@@ -12,6 +12,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
+from rg_common.contact_geometry import object_shape
 from rg_common.geometry import Pose
 
 from .core import ControllerConfig, ControllerState, Termination, init_state, step
@@ -34,6 +35,8 @@ class AimAndRollPolicy:
     goal: Pose
     config: ControllerConfig = ControllerConfig()
     use_contact_forces: bool = True
+    object_name: str | None = None
+    """The held object (its known shape feeds the controller's contact geometry)."""
     state: ControllerState | None = None
     termination: Termination = Termination.RUNNING
 
@@ -44,9 +47,11 @@ class AimAndRollPolicy:
     def __call__(self, obs) -> np.ndarray | None:
         if self.state is None:
             self.state = init_state(np.asarray(obs.targets, dtype=float))
+            self._shape = object_shape(self.object_name) if self.object_name else None
         pose = Pose(tuple(obs.object_pos_m), tuple(obs.object_quat_wxyz))
         lost = contact_lost_flags(obs, self.use_contact_forces)
-        targets, self.state, info = step(self.config, obs.joint_positions, pose, self.goal, self.state, contact_lost=lost)
+        targets, self.state, info = step(self.config, obs.joint_positions, pose, self.goal, self.state, contact_lost=lost,
+                                              shape=self._shape)
         self.termination = info.termination
         if info.termination.done:
             return None
@@ -64,8 +69,9 @@ class WaypointPolicy:
     """
 
     def __init__(self, waypoints: tuple[Pose, ...], config: ControllerConfig = ControllerConfig(),
-                 use_contact_forces: bool = True, execution: ExecutionConfig = ExecutionConfig()) -> None:
-        self.run = WaypointRun(tuple(waypoints), config, execution)
+                 use_contact_forces: bool = True, execution: ExecutionConfig = ExecutionConfig(),
+                 object_name: str | None = None) -> None:
+        self.run = WaypointRun(tuple(waypoints), config, execution, shape=object_shape(object_name) if object_name else None)
         self.use_contact_forces = use_contact_forces
 
     @property

@@ -108,6 +108,9 @@ class ControllerConfig:
     finger A lost its grip while B and C sat at the lead clamp, and the turn took up to 550
     steps instead of ~350. 0 restores pure accumulation (the authors' scaling)."""
 
+    squeeze_symmetric: bool = False
+    """Ours: the squeeze regulation also pulls a squeeze above the nominal back (same leak)."""
+
     # ------------------------------------------------------------ numerical guards
     min_roller_radius_m: float = 0.25 * ROLLER_RADIUS_M
     """r_eff (contact distance from the roller axis) is regularised below this: the roller
@@ -131,11 +134,55 @@ class ControllerConfig:
     sphere_max_radius_m: float = 0.25
     """A fitted sphere larger than this is rejected (near-coplanar in disguise)."""
 
+    # ------------------------------------------------------------ contact model (ours)
+    contact_model: str = "shape"
+    """Default "shape" (ours; primitive-step benchmark, tuning seeds, with ``contact_ik``: 91.7 %
+    success against 65.3 % for the paper's sphere model; the sphere model with the IK: 72 % on
+    8 starts per object; the shape model without the IK: 65.7 %). "sphere": the paper's model (contacts on the sphere through the roller centres, rotation
+    about its centre). "shape": contacts at the closest points of the known object (its parts
+    passed to ``step``), posed at the tracked pose, to the roller spheres, with their surface
+    normals; the object turns about its tracked origin (the point the goal pose names)."""
+    shape_lost_margin_m: float = 0.004
+    """With the shape model: a roller whose surface is farther than this from the object's has
+    lost contact (the tracked pose is what the margin has to absorb)."""
+
+    contact_ik: bool = True
+    """Ours: base, pivot and roller increments from the contact-point IK (``aim_roll.contact_ik``):
+    the pivot's drag of the contact is part of the solution instead of a disturbance. Measured
+    (primitive steps, tuning seeds, shape contacts): an 11-degree turn of the cube with the
+    aim-and-roll split turned the object 0.5 deg per step *against* the commanded 0.17 deg
+    (pivots swinging at 2-3 deg per step with contacts 20-47 deg off their axes); with the IK
+    success went from 65.7 % to 91.7 %, median unwanted motion from 2.4 / 1.4 mm and 3.5 / 3.9 deg
+    (turns / shifts) to 1.2 / 0.6 mm and 1.6 / 1.4 deg. False: the paper's eqs. 2-4 split."""
+    ik_base_damping_m: float = 1e-4
+    ik_pivot_damping_m: float = 0.003
+    """Pivot damping of the IK (m per rad): below this drag lever the aim preference wins.
+    Tuning seeds: 1 mm 86.7 %, 3 mm 91.7 %, 6 mm 87.0 %."""
+    ik_roller_damping_m: float = 1e-4
+    ik_aim_weight: float = 1.0
+    """Fraction of the aim's pivot increment the IK's pivot damping pulls toward (0: pure damped
+    IK). Tuning seeds: 0 88.0 %, 0.5 89.3 %, 1 91.7 %."""
+    ik_reaim_rad: float = 0.5
+    """IK mode: a pivot farther than this from its aim re-aims (its damping rises to
+    ``ik_reaim_damping_m``, so it follows the aim) while base and spin take what they can of its
+    drag. 0: off. Without it the damped IK settles where the pivot's drag opposes its aim (the
+    cube's 1 cm +y shift from the centre: fingers B and C, 30 deg off axis, stop at pivot
+    ~40 deg with the aim at ~90 deg, stuck; 3 of the 6 acceptance cases stuck). Tuning seeds:
+    off 94.7 %, 0.5 rad 96.3 %, 0.8 rad 92.7 % (with a sticky aim sense: 0.5 96.0 %, 0.65
+    95.7 %); it costs unwanted motion (median 1.1 -> 1.5 mm and 1.5 -> 2.6 deg on turns)."""
+    ik_reaim_damping_m: float = 0.05
+    max_pivot_lead_rad: float = math.radians(20.0)
+    """IK mode: pivot targets accumulate like base and roller targets, within this of the measurement."""
+
     # ------------------------------------------------------------ contact loss
     lost_contact_margin_m: float = 0.015
     """A roller centre farther than r + this from the estimated object surface has lost
     contact. Generous: a cube's contact distance from its centre varies by ~14 mm between
     face centre and edge, which the sphere model cannot see."""
+    contact_loss_steps: int = 1
+    """Ours: hysteresis. A finger counts as having lost contact only after this many steps in a
+    row with a raw loss (force flag or geometric test); one step in contact resets it. The
+    sim's sampled roller force flips between 0 and ~2 N on alternate steps. 1: no hysteresis."""
     close_step_rad: float = math.radians(-0.3)
     """Base increment of a revolute finger that lost contact (their value; negative closes)."""
     palm_close_step_m: float = 0.0001
@@ -148,15 +195,17 @@ class ControllerConfig:
     drop_pos_jump_m: float = 0.006
     drop_rot_jump_rad: float = math.radians(11.0)
     drop_window_steps: int = 5
-    stuck_window_steps: int = 150
+    stuck_window_steps: int = 400
     """Stuck: the progress metric e_p/reach_pos_tol + e_q/reach_ori_tol has not improved by
-    ``stuck_min_improvement`` on its best value for this many control steps (1.5 s; our choice;
+    ``stuck_min_improvement`` on its best value for this many control steps (4 s; our choice;
     the authors have no stuck test, only the 600-step budget) and is not recovering (below).
     Was 100. It must outlast the longest legitimate transient without progress: re-aiming a
     roller by up to ~180 deg at the turning-radius-limited rate (~0.03 rad per step at
     0.1 mm of rolling per step) takes ~100 steps, during which the pivot drag can hold the
     object away from the goal (the cube's +y translation with the command 70 % of a period
-    late was cut at step 100 and reaches the goal at step 155)."""
+    late was cut at step 100 and reaches the goal at step 155). Raised from 150 to 400 with the
+    IK (primitive steps, tuning seeds: 93.0 % -> 94.7 %; slow final approaches that had been cut
+    at step 151 at 5.1-5.4 mm or e_q 0.050-0.052 now reach the tolerance)."""
     stuck_min_improvement: float = 0.2
     stuck_trend_steps: int = 50
     """...and it is not ``stuck_min_improvement`` below its value this many steps ago. Without

@@ -26,6 +26,7 @@ from enum import Enum
 
 import numpy as np
 
+from rg_common.contact_geometry import BoxShape
 from rg_common.geometry import Pose
 
 from .config import ControllerConfig
@@ -110,6 +111,9 @@ class WaypointRun:
     waypoints: tuple[Pose, ...]
     config: ControllerConfig = field(default_factory=ControllerConfig)
     execution: ExecutionConfig = field(default_factory=ExecutionConfig)
+    shape: BoxShape | None = None
+    """The held object's convex parts (``rg_common.contact_geometry.object_shape``): the core's
+    contact geometry with ``config.contact_model == "shape"``; None: the sphere model."""
     index: int | None = 0
     state: ControllerState | None = None
     total_steps: int = 0
@@ -147,7 +151,7 @@ class WaypointRun:
             if self.state is None:
                 self.state = init_state(initial_targets)
             targets, self.state, info = step(self.config, joints, pose, self.waypoints[self.index], self.state,
-                                             contact_lost=contact_lost)
+                                             contact_lost=contact_lost, shape=self.shape)
             if not info.termination.done:
                 self.total_steps += 1
                 self._episode_steps += 1
