@@ -215,3 +215,14 @@ def test_fresh_simulates_scores_and_writes_json(trained):
     # the simulated pairs are cached: a second run reuses them and gives the same numbers
     assert fresh.main(argv) == 0
     assert json.loads((models / "cube.fresh.json").read_text())["results"]["cube"] == r
+
+
+def test_card_flags_models_trained_on_another_controllers_labels():
+    from rg_lab.data.datagen import controller_version
+    from rg_lab.train.card import stale_lines
+
+    now = controller_version()
+    assert stale_lines({"cube": {"data": {"controller_versions": [now]}}, "mug": None}) == []
+    lines = stale_lines({"cube": {"data": {"controller_versions": ["rg-controller 0.1.0 aim-and-roll {}"]}},
+                         "mug": {"data": {"controller_versions": [now]}}})
+    assert lines and lines[0].startswith("**Stale: cube.**")

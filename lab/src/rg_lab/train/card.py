@@ -336,6 +336,23 @@ def _summary(names: list[str], sides: dict[str, dict | None], folder: Path) -> t
     return rows, targets
 
 
+def stale_lines(sides: dict[str, dict]) -> list[str]:
+    """A warning when the models' training data were labelled by another controller than the
+    installed one (the labels describe the controller: such models are stale)."""
+    from rg_lab.data.datagen import controller_version
+
+    now = controller_version()
+    stale = sorted(n for n, d in sides.items()
+                   if any(v != now for v in ((d or {}).get("data") or {}).get("controller_versions") or []))
+    if not stale:
+        return []
+    return [f"**Stale: {', '.join(stale)}.** Their training pairs were labelled by another controller version than the "
+            "installed one (the aim-and-roll controller changed in issue 13: contact geometry from the object's shape, "
+            "contact-point IK; `docs/manipulation.md`). Reachability labels describe the controller, so these scores "
+            "describe the old one until the data are regenerated (`rg lab datagen`) and the models retrained "
+            "(`rg lab train-all`).", ""]
+
+
 def render_card(folder: str | Path) -> str:
     folder = Path(folder)
     names = model_names(folder)
@@ -360,6 +377,7 @@ def render_card(folder: str | Path) -> str:
         lines += ["**No models in this folder.** Train them with `rg lab train-all --data data/reach "
                   f"--out {folder.name}`.", ""]
         return "\n".join(lines)
+    lines += stale_lines(sides)
     table, targets = _summary(names, sides, folder)
     lines += ["## Summary", ""] + table + [""]
     if targets:
