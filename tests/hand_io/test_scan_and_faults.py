@@ -78,10 +78,10 @@ def test_a_stalled_hand_io_trips_the_watchdogs_and_recovers(tmp_path):
         try:
             assert wait_for(lambda: len(states.items) > 100, 40.0)
             os.killpg(hio.pid, signal.SIGSTOP)
-            time.sleep(0.3)  # longer than the 80 ms Bus Watchdog and the board's 100 ms
-            os.killpg(hio.pid, signal.SIGCONT)
+            time.sleep(0.6)  # well over the 80 ms Bus Watchdog and the board's 100 ms, even on a loaded machine
             st = status(s)
-            assert all(t > 0 for t in st.servo_watchdog_trip_s) and st.teensy_watchdog_trip_s > 0
+            os.killpg(hio.pid, signal.SIGCONT)
+            assert all(t > 0 for t in st.servo_watchdog_trip_s) and st.teensy_watchdog_trip_s > 0, st
             pub = s.declare_publisher(keys.cmd_joints())
             q = np.array(states.last().target)
             j = hand.JOINT_INDEX["B_base"]

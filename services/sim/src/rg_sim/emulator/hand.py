@@ -243,17 +243,20 @@ class EmulatedHand:
             return
         self.replies[link] += 1
 
-    def _dxl_loop(self) -> None:
-        fd = self.dxl_pty.master
+    def _reads(self, fd: int):
+        """The bytes arriving on a pseudo-terminal's master, chunk by chunk, until stopped."""
         while not self.stop_event.is_set():
             r, _, _ = select.select([fd], [], [], 0.05)
             if not r:
                 continue
             try:
-                data = os.read(fd, 4096)
+                yield os.read(fd, 4096)
             except OSError:
                 time.sleep(0.01)
-                continue
+
+    def _dxl_loop(self) -> None:
+        fd = self.dxl_pty.master
+        for data in self._reads(fd):
             arrived = time.monotonic()
             due = arrived + self._wire_s(len(data), self.baud)
             for ins in self.parser.feed(data):
@@ -265,15 +268,7 @@ class EmulatedHand:
 
     def _teensy_loop(self) -> None:
         fd = self.teensy_pty.master
-        while not self.stop_event.is_set():
-            r, _, _ = select.select([fd], [], [], 0.05)
-            if not r:
-                continue
-            try:
-                data = os.read(fd, 4096)
-            except OSError:
-                time.sleep(0.01)
-                continue
+        for data in self._reads(fd):
             if self.faults.teensy_unplugged:
                 continue
             now = time.monotonic()
