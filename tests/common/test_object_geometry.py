@@ -94,3 +94,14 @@ def test_chamfer_command_fails_clearly_without_data(tmp_path, capsys):
 
     assert main(["--data", str(tmp_path / "missing")]) == 2
     assert "not found" in capsys.readouterr().err
+
+
+@pytest.mark.parametrize("name", ["cube", "mug"])
+def test_part_meshes_are_wound_outward_and_cover_the_hull(name):
+    for part in ob.object_model(name).parts:
+        v, tri = part.mesh()
+        a, b, c = v[tri[:, 0]], v[tri[:, 1]], v[tri[:, 2]]
+        normal = np.cross(b - a, c - a)
+        assert np.all(np.einsum("ij,ij->i", normal, a - v.mean(axis=0)) > 0)  # convex: outward = away from the centre
+        area = 0.5 * np.linalg.norm(normal, axis=1).sum()
+        assert area == pytest.approx(part.hull().area, rel=1e-9)

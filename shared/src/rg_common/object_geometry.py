@@ -58,6 +58,19 @@ class Part:
     def volume_m3(self) -> float:
         return float(_hull(self).volume)
 
+    def hull(self) -> ConvexHull:
+        """The part's convex hull (cached; shared by the sampler, the renderers and the tests)."""
+        return _hull(self)
+
+    def mesh(self) -> tuple[np.ndarray, np.ndarray]:
+        """(vertices, triangles) of the hull, every triangle wound outward (qhull's order is not)."""
+        h = _hull(self)
+        v, tri = h.points, h.simplices.copy()
+        normal = np.cross(v[tri[:, 1]] - v[tri[:, 0]], v[tri[:, 2]] - v[tri[:, 0]])
+        inward = np.einsum("ij,ij->i", normal, h.equations[:, :3]) < 0
+        tri[inward] = tri[inward][:, [0, 2, 1]]
+        return v, tri
+
 
 def _rounded_box_vertices(half: tuple[float, float, float], r: float) -> np.ndarray:
     inner = np.asarray(half) - r

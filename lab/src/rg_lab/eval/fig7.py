@@ -25,14 +25,11 @@ GHOSTS = 6
 
 
 def _faces(name: str, pos: np.ndarray, quat: np.ndarray) -> list[np.ndarray]:
-    from scipy.spatial import ConvexHull
-
     rot = quat_to_matrix(quat)
     out = []
     for part in object_model(name).parts:
-        v = part.vertices()
-        for simplex in ConvexHull(v).simplices:
-            out.append(v[simplex] @ rot.T + pos)
+        v, tri = part.mesh()
+        out.extend(v[tri] @ rot.T + pos)
     return out
 
 

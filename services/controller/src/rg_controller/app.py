@@ -293,7 +293,8 @@ class ControllerApp:
                 continue  # the hand publishes faster than the control rate
             last_stamp = rollers.stamp_s
             pose = obj.pose
-            out = run.step(rollers.as_array(), pose, self._initial_targets())
+            # the hand's targets seed an episode only at its start (WaypointRun ignores them later)
+            out = run.step(rollers.as_array(), pose, self._initial_targets() if run.state is None else None)
             for end in out.ended:
                 if end.next_index is not None:
                     self._progress("waypoint" if end.termination.success else "passed", end.index + 1, n,

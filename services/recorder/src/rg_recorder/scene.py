@@ -24,7 +24,6 @@ from functools import cache
 import numpy as np
 import rerun as rr
 import rerun.blueprint as rrb
-from scipy.spatial import ConvexHull
 
 from rg_common import hand, keys
 from rg_common.geometry import Pose, wxyz_to_xyzw
@@ -95,19 +94,12 @@ def hand_ops(hand_id: str, position) -> list:
 @cache
 def object_mesh(name: str) -> tuple[np.ndarray, np.ndarray]:
     """(vertices, triangles) of the object's convex parts, object frame, outward winding."""
-    verts, tris = [], []
+    verts, tris, offset = [], [], 0
     for part in object_model(name).parts:
-        v = part.vertices()
-        hull = ConvexHull(v)
-        faces = hull.simplices.copy()
-        centre = v.mean(axis=0)
-        for i, f in enumerate(faces):  # orient each triangle outward (qhull's order is arbitrary)
-            a, b, c = v[f]
-            if np.dot(np.cross(b - a, c - a), a - centre) < 0:
-                faces[i] = f[[0, 2, 1]]
-        offset = sum(len(x) for x in verts)
+        v, t = part.mesh()
         verts.append(v)
-        tris.append(faces + offset)
+        tris.append(t + offset)
+        offset += len(v)
     return np.concatenate(verts), np.concatenate(tris)
 
 

@@ -18,7 +18,6 @@ from dataclasses import dataclass, field
 
 import cv2
 import numpy as np
-from scipy.spatial import ConvexHull
 
 from rg_common import hand
 from rg_common.camera import CameraSetup
@@ -90,7 +89,7 @@ class TagRenderer:
         self.parts: list[_Part] = []
         model = object_model(object_name)
         for part in model.parts:
-            hull = ConvexHull(part.vertices())
+            hull = part.hull()
             tris = hull.points[hull.simplices]
             self.parts.append(_Part(tris, hull.equations[:, :3].copy(), np.asarray(part.centre_m)))
         for t in tags:  # each tag goes with the part whose face it lies on
