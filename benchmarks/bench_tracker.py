@@ -62,7 +62,7 @@ def in_process(pairs: int, seed: int) -> dict:
     rows = []
     pe, re_, pn, rn, stale = [], [], [], [], []
     t0 = time.perf_counter()
-    for i, (start, goal) in enumerate(draw_pairs("cube", pairs, seed)):
+    for i, (start, goal) in enumerate(draw_pairs("cube", pairs, seed)[0]):
         truth = run_episode("cube", start, goal, seed + i, "truth")
         tr = run_episode("cube", start, goal, seed + i, "tracker")
         pe.append(tr.pos_err_m), re_.append(tr.rot_err_rad), pn.append(tr.pos_err_now_m), rn.append(tr.rot_err_rad)

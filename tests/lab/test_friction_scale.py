@@ -8,7 +8,7 @@ import pytest
 
 from rg_common.geometry import Pose
 from rg_sim.sim import HandSim
-from rg_lab.eval.execution import apply_friction_scale
+from rg_lab.eval.protocol import apply_friction_scale
 
 
 def _pair_friction(sim: HandSim) -> list[float]:

@@ -16,6 +16,7 @@ the fully lowered palm (here: infeasible, the pose cannot be held where it was a
 from __future__ import annotations
 
 from dataclasses import dataclass
+from functools import lru_cache
 
 import numpy as np
 
@@ -67,3 +68,22 @@ def grasp_feasibility(shape: BoxShape, pose: Pose, workspace_margin_m: float = 0
         lo, hi = np.where(clear, mid, lo), np.where(clear, hi, mid)
     contact = np.where(valid, lo, np.nan)
     return Feasibility(not reasons, "; ".join(reasons), contact)
+
+
+@lru_cache(maxsize=32)
+def _known_shape(name: str) -> BoxShape:
+    from .contact_geometry import object_shape
+
+    return object_shape(name)
+
+
+def require_feasible(object_name: str, pose: Pose, what: str = "goal", workspace_margin_m: float = 0.005) -> None:
+    """Raise ``MessageError`` code ``infeasible_pose`` (with the reason) when the open hand could
+    not hold ``object_name`` at ``pose``: the check ``srv/manipulate``, ``srv/plan`` and
+    ``srv/sim/reset`` make before they act. Unknown objects are the caller's ``unknown_value``."""
+    from .errors import MessageError
+
+    f = grasp_feasibility(_known_shape(object_name), pose, workspace_margin_m)
+    if not f.ok:
+        raise MessageError(f"{what} pose {[round(float(x), 4) for x in pose.position]} m of {object_name!r} "
+                           f"cannot be held: {f.reason}", "infeasible_pose")

@@ -4,8 +4,10 @@ random start/goal pairs in the workspace, in the sim's batch API (no Zenoh).
     uv run rg lab baseline --pairs 20 --out results/controller_baseline
 
 Start and goal positions are uniform in the workspace box, orientations uniform in SO(3)
-(so relative rotations span 0-180 degrees). Writes ``baseline.json`` (every episode) and
-``baseline.md`` (per-object summary) into ``--out``.
+(so relative rotations span 0-180 degrees), both feasible; the evaluation protocol of
+``rg eval`` (``rg_lab.eval.protocol``: randomised physics, tracked pose with noise and latency,
+final errors after the final approach). Writes ``baseline.jsonl`` (one line per episode,
+resumable), ``baseline.json`` (summary), ``baseline.md`` and ``settings.json`` into ``--out``.
 """
 
 from __future__ import annotations
@@ -14,13 +16,13 @@ import argparse
 import json
 import math
 import time
-from dataclasses import dataclass
+from dataclasses import asdict, dataclass
 from pathlib import Path
 
 import numpy as np
 
 from rg_common import hand
-from rg_common.geometry import Pose, pose_errors, quat_angle_between, random_quat
+from rg_common.geometry import Pose, quat_angle_between, random_quat
 from rg_common.objects import TRAINING_OBJECTS
 
 from rg_controller.core import ControllerConfig
@@ -58,89 +60,90 @@ def summarise(rows: list[dict]) -> dict[str, dict]:
             "episodes": len(rs),
             "grasp_failures": sum(1 for r in rows if r["object"] == obj and not r["grasp_ok"]),
             "success_rate": len(ok) / len(rs) if rs else float("nan"),
-            "pos_error_mm_median": float(np.median([1000 * r["pos_error_m"] for r in rs])) if rs else float("nan"),
-            "orientation_error_median": float(np.median([r["orientation_error"] for r in rs])) if rs else float("nan"),
+            "final_pos_error_mm_median": float(np.median([1000 * r["final_pos_error_m"] for r in rs])) if rs else float("nan"),
+            "final_orientation_error_median": float(np.median([r["final_orientation_error"] for r in rs])) if rs else float("nan"),
             "steps_median_success": float(np.median([r["steps"] for r in ok])) if ok else float("nan"),
             "terminations": {t: sum(1 for r in rs if r["termination"] == t) for t in sorted({r["termination"] for r in rs})},
         }
     return out
 
 
-def markdown(summary: dict[str, dict], settings: dict) -> str:
-    lines = ["# Controller alone (condition 3): random start/goal pairs in the workspace", "",
+def markdown(summary: dict[str, dict], settings: dict, rows: list[dict]) -> str:
+    lines = ["# Controller alone (condition 3): feasible random start/goal pairs", "",
              f"Settings: `{json.dumps(settings)}`", "",
-             "| object | episodes | success | median e_p (mm) | median e_q (eq. 5) | median steps (successes) | terminations |",
+             "Success at (5 mm, eq. 5 < 0.05) on the true pose when the controller's run ends; final errors after it "
+             "went on until no progress (protocol: `rg_lab.eval.protocol`).", "",
+             "| object | episodes | success | median final e_p (mm) | median final e_q (eq. 5) | median steps (successes) | terminations |",
              "|---|---|---|---|---|---|---|"]
     for obj, s in summary.items():
         terms = ", ".join(f"{k} {v}" for k, v in s["terminations"].items())
-        lines.append(f"| {obj} | {s['episodes']} | {100 * s['success_rate']:.0f} % | {s['pos_error_mm_median']:.1f} | "
-                     f"{s['orientation_error_median']:.3f} | {s['steps_median_success']:.0f} | {terms} |")
+        lines.append(f"| {obj} | {s['episodes']} | {100 * s['success_rate']:.0f} % | {s['final_pos_error_mm_median']:.1f} | "
+                     f"{s['final_orientation_error_median']:.3f} | {s['steps_median_success']:.0f} | {terms} |")
+    be = [r for r in rows if r["object"] != "cube" and r["grasp_ok"]]
+    if be:
+        lines += ["", f"All objects but the cube together: {100 * np.mean([r['success'] for r in be]):.0f} % of {len(be)} episodes "
+                      f"({sum(r['success'] for r in be)} successes)."]
     return "\n".join(lines) + "\n"
 
 
 def main(argv: list[str] | None = None) -> int:
-    from rg_lab.batch import EpisodeSpec, run_episodes  # the sim is only needed for this command
+    from tqdm import tqdm
+
+    from .execution import map_trials, trial_job
+    from .protocol import NOMINAL, FinalApproach, Randomisation
+    from .trials import Trial, draw_pairs
 
     p = argparse.ArgumentParser(prog="rg lab baseline", description=__doc__,
                                 formatter_class=argparse.RawDescriptionHelpFormatter)
     p.add_argument("--objects", default=",".join(TRAINING_OBJECTS), help="comma-separated objects (default: the training objects)")
-    p.add_argument("--pairs", type=int, default=20, help="random start/goal pairs per object (default: %(default)s)")
-    p.add_argument("--steps", type=int, default=600, help="control-step budget per episode (default: %(default)s)")
+    p.add_argument("--pairs", type=int, default=20, help="feasible start/goal pairs per object (default: %(default)s)")
+    p.add_argument("--steps", type=int, default=600, help="control-step budget of the controller's run (default: %(default)s)")
     p.add_argument("--seed", type=int, default=0)
     p.add_argument("--processes", type=int, default=2)
-    p.add_argument("--max-rounds", type=int, default=5, help="rounds of replacing ungraspable starts (default: %(default)s)")
+    p.add_argument("--nominal", action="store_true", help="no randomisation (nominal physics, the true pose)")
+    p.add_argument("--final-approach", action=argparse.BooleanOptionalAction, default=True,
+                   help="read the final errors after the controller went on until no progress (default: on)")
     p.add_argument("--out", default="results/controller_baseline", help="output folder (default: %(default)s)")
     args = p.parse_args(argv)
     objects = [o for o in args.objects.split(",") if o]
-    cfg = ControllerConfig(max_steps=args.steps)
-    t0 = time.time()
-    rows: list[dict] = []
-    # a random start can be ungraspable (e.g. the mug's handle against an open finger): those
-    # are counted as grasp failures and replaced by new pairs, up to --max-rounds times
-    need = {o: args.pairs for o in objects}
-    trajs: list = []
-    for rnd in range(args.max_rounds):
-        todo = [o for o in objects for _ in range(need[o])]
-        if not todo:
-            break
-        pairs = make_pairs_for(todo, args.seed + 7919 * rnd, len(rows))
-        factory = GoalTable({s: g for _, s, _, g in pairs}, cfg)
-        specs = [EpisodeSpec(obj, start, seed=s, steps=args.steps + 1) for obj, s, start, _ in pairs]
-
-        def progress(i, n, rnd=rnd):
-            print(f"\rround {rnd}: {i}/{n} episodes, {time.time() - t0:.0f} s", end="", flush=True)
-
-        trajs = run_episodes(specs, factory, processes=args.processes, progress=progress)
-        print()
-        for (obj, s, start, goal), tr in zip(pairs, trajs):
-            final = Pose.of(tr.object_pos_m[-1], tr.object_quat_wxyz[-1])
-            e_p, e_q = pose_errors(goal, final)
-            status = _classify(cfg, tr, goal) if tr.grasp_ok else "grasp_failed"
-            rows.append({"object": obj, "seed": s, "grasp_ok": tr.grasp_ok, "grasp_reason": tr.grasp_reason,
-                         "start": start.to_dict(), "goal": goal.to_dict(), "settled": tr.settled.to_dict(),
-                         "final": final.to_dict(), "pos_error_m": e_p, "orientation_error": e_q, "steps": tr.steps,
-                         "termination": status, "success": status == "reached",
-                         "relative_rotation_deg": math.degrees(quat_angle_between(goal.quat, tr.settled.quat))})
-            if tr.grasp_ok:
-                need[obj] -= 1
-    settings = {"pairs_per_object": args.pairs, "steps": args.steps, "seed": args.seed, "timestep_s": trajs[0].timestep_s if trajs else None,
-                "max_rounds": args.max_rounds}
-    summary = summarise(rows)
+    args.steps_per_waypoint, args.on_waypoint_failure = args.steps, "next"
+    args.randomisation = NOMINAL if args.nominal else Randomisation()
+    args.final_approach = FinalApproach(enabled=args.final_approach)
+    settings = {"objects": objects, "pairs_per_object": args.pairs, "steps": args.steps, "seed": args.seed,
+                "randomisation": args.randomisation.to_dict(), "final_approach": asdict(args.final_approach)}
     out = Path(args.out)
     out.mkdir(parents=True, exist_ok=True)
-    (out / "baseline.json").write_text(json.dumps({"settings": settings, "summary": summary, "episodes": rows}, indent=1))
-    md = markdown(summary, settings)
+    settings_path, rows_path = out / "settings.json", out / "baseline.jsonl"
+    if settings_path.exists() and rows_path.exists() and json.loads(settings_path.read_text()) != settings:
+        print(f"rg lab baseline: {out} holds episodes made with other settings; pass another --out")
+        return 2
+    settings_path.write_text(json.dumps(settings, indent=1))
+    done = {json.loads(line)["key"]: json.loads(line) for line in rows_path.read_text().splitlines() if line.strip()} \
+        if rows_path.exists() else {}
+    pairs_by_obj, jobs = {}, []
+    for obj in objects:
+        pairs_by_obj[obj], stats = draw_pairs(obj, args.pairs, args.seed)
+        print(f"{obj}: {args.pairs} feasible pairs from {stats['drawn']} poses", flush=True)
+        jobs += [j for j in (trial_job(Trial(obj, i, 0, "c3"), pairs_by_obj, {}, args) for i in range(args.pairs))
+                 if j["key"] not in done]
+    print(f"{len(done)} episodes done, {len(jobs)} to run", flush=True)
+    t0 = time.time()
+    with rows_path.open("a") as f, tqdm(total=len(jobs), unit="episode") as bar:
+        for row in map_trials(jobs, args.processes):
+            start, goal = pairs_by_obj[row["object"]][row["pair"]]
+            row["relative_rotation_deg"] = math.degrees(quat_angle_between(goal.quat, start.quat))
+            f.write(json.dumps(row) + "\n")
+            f.flush()
+            done[row["key"]] = row
+            bar.update(1)
+    rows = [r for r in done.values() if r["object"] in objects]
+    summary = summarise(rows)
+    (out / "baseline.json").write_text(json.dumps({"settings": settings, "summary": summary,
+                                                   "wall_s": round(time.time() - t0, 1)}, indent=1))
+    md = markdown(summary, settings, rows)
     (out / "baseline.md").write_text(md)
     print(md)
     return 0
-
-
-def _classify(config: ControllerConfig, traj, goal: Pose) -> str:
-    from rg_controller.core import classify_sequence
-
-    poses = [Pose.of(p, q) for p, q in zip(traj.object_pos_m, traj.object_quat_wxyz)]
-    status, _ = classify_sequence(config, poses, goal)
-    return "timeout" if status.value == "running" else status.value
 
 
 if __name__ == "__main__":

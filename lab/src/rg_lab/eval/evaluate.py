@@ -6,14 +6,16 @@ Objects A-E (cube, cube_w_opening, mug, rectangular, prism_w_handle); conditions
 * ``c2``: planner with the unified model (A-E),
 * ``c3``: the controller alone, straight to the goal (A-E).
 
-Per object ``--pairs`` random start/goal pairs in the workspace x ``--repeats`` repeats. A
-repeat changes the sim's seeded perturbations: the rollers' initial angles (the reset's seed)
-and the friction of the object's surfaces (a factor drawn in ``FRICTION_RANGE``). Every
-condition runs on the same trials. Metrics as the paper: final position error (Euclidean),
-final orientation error (eq. 5), control steps; plus the success rate at (5 mm, 0.05).
-
-Starts are screened: a drawn start that the hand cannot grasp (e.g. the mug's handle against a
-fully open finger) is redrawn, so every trial starts from a real grasp.
+Per object ``--pairs`` random start/goal pairs in the workspace x ``--repeats`` repeats, under
+the evaluation protocol (``rg_lab.eval.protocol``): starts and goals are drawn feasible (the
+grasp-feasibility test and the sim's grasp at both); every trial draws its own physics (the
+roller-object friction x 0.8-1.2, the object's mass x 0.8-1.2, the pivots' initial angles
+(3 deg sd) and the rollers') and the controller sees a tracked pose 60 ms old with 0.3 mm /
+0.3 deg noise per axis (``--nominal``: none of it). Every condition runs on the same trials.
+Metrics: success at (5 mm, eq. 5 < 0.05) when the controller's own run ends, judged on the true
+pose; the paper's Fig. 6 final position error (Euclidean), final orientation error (eq. 5) read
+after the controller went on until it made no more progress (``--no-final-approach``: at the
+end of its run); control steps of the run. The settings file states all of it.
 
 Planning happens once per (object, pair, condition) from the requested start with the
 planner's defaults (seeded by the pair); when no path is found the trial drives straight to
@@ -33,6 +35,7 @@ from __future__ import annotations
 import argparse
 import csv
 import json
+from dataclasses import asdict
 from pathlib import Path
 
 from rg_common.geometry import Pose
@@ -40,7 +43,8 @@ from rg_common.geometry import Pose
 from .execution import map_trials, run_trial, trial_job
 from .planning import check_resumable, plan_paths
 from .report import figure, markdown, record_trial, summarise
-from .trials import CONDITION_NAMES, CONDITIONS, FRICTION_RANGE, OBJECTS, Trial, conditions_for, draw_pairs
+from .protocol import NOMINAL, FinalApproach, Randomisation
+from .trials import CONDITION_NAMES, CONDITIONS, OBJECTS, Trial, conditions_for, draw_pairs
 
 
 # ------------------------------------------------------------------ command
@@ -80,6 +84,10 @@ def add_arguments(e: argparse.ArgumentParser) -> None:
                    default=ExecutionConfig.on_waypoint_failure.value,
                    help="when an intermediate waypoint cannot be reached (stuck, timed out): go on to the next one, "
                         "straight to the goal, or end the trial, as the controller service does (default: %(default)s)")
+    e.add_argument("--nominal", action="store_true",
+                   help="no randomisation: nominal friction and mass, pivots at 0, the true pose without delay")
+    e.add_argument("--final-approach", action=argparse.BooleanOptionalAction, default=True,
+                   help="read the final errors after the controller went on until no progress (default: on)")
     e.add_argument("--processes", type=int, default=2)
     e.add_argument("--record", action=argparse.BooleanOptionalAction, default=True, help="Rerun recordings of pair 0 (default: on)")
     e.add_argument("--quick", action="store_true", help="CI size: cube and prism_w_handle, 1 pair, 1 repeat, 150 steps")
@@ -104,7 +112,10 @@ def cmd_eval(args: argparse.Namespace) -> int:
     settings = {k: getattr(args, k) for k in ("objects", "conditions", "pairs", "repeats", "steps_per_waypoint",
                                               "plan_timeout_s", "seed", "quick", "balanced_scores",
                                               "on_waypoint_failure")}
-    settings["friction_range"] = FRICTION_RANGE
+    args.randomisation = NOMINAL if getattr(args, "nominal", False) else Randomisation()
+    args.final_approach = FinalApproach(enabled=getattr(args, "final_approach", True))
+    settings["randomisation"] = args.randomisation.to_dict()
+    settings["final_approach"] = asdict(args.final_approach)
     plans_path = out / "plans.json"
     plans = json.loads(plans_path.read_text()) if plans_path.exists() else {}
     why = check_resumable(out, settings, plans)
@@ -115,8 +126,11 @@ def cmd_eval(args: argparse.Namespace) -> int:
     for obj in objects:
         key = f"pairs/{obj}"
         if key not in plans:
-            plans[key] = [[s.to_dict(), g.to_dict()] for s, g in draw_pairs(obj, args.pairs, args.seed)]
+            drawn, stats = draw_pairs(obj, args.pairs, args.seed)
+            plans[key] = [[s.to_dict(), g.to_dict()] for s, g in drawn]
             plans_path.write_text(json.dumps(plans))
+            print(f"{obj}: {args.pairs} feasible pairs from {stats['drawn']} poses drawn "
+                  f"({stats['infeasible']} infeasible, {stats['sim_grasp_failed']} not grasped by the sim)", flush=True)
         pairs_by_obj[obj] = [(Pose.of(s["pos_m"], s["quat_wxyz"]), Pose.of(g["pos_m"], g["quat_wxyz"])) for s, g in plans[key]]
         for c in conditions_for(obj, conds):
             if c == "c3" or f"{c}/{obj}" in plans:
@@ -161,7 +175,11 @@ def cmd_eval(args: argparse.Namespace) -> int:
     md = markdown(summary, settings, rows)
     (out / "summary.md").write_text(md)
     flags = [f"--{k.replace('_', '-')}" + ("" if isinstance(v, bool) else f" {v}") for k, v in settings.items()
-             if k not in ("quick", "friction_range") and v is not False]
+             if k not in ("quick", "randomisation", "final_approach") and v is not False]
+    if settings["randomisation"] == NOMINAL.to_dict():
+        flags.append("--nominal")
+    if not settings["final_approach"]["enabled"]:
+        flags.append("--no-final-approach")
     (out / "settings.json").write_text(json.dumps({**settings, "command": "rg eval " + " ".join(flags)}, indent=1))
     figure(summary, out / "fig6.png")
     print(md)

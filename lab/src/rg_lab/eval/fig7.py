@@ -89,8 +89,13 @@ def main(argv: list[str] | None = None) -> int:
 
     pairs = {k.split("/", 1)[1]: [(Pose.of(s["pos_m"], s["quat_wxyz"]), Pose.of(g["pos_m"], g["quat_wxyz"])) for s, g in v]
              for k, v in plans.items() if k.startswith("pairs/")}
+    from .protocol import NOMINAL, FinalApproach, Randomisation
+
+    # folders from before the protocol ran repeat 0 nominal, with no final approach
     args = argparse.Namespace(seed=settings["seed"], steps_per_waypoint=settings["steps_per_waypoint"],
-                              on_waypoint_failure=settings.get("on_waypoint_failure", "next"))
+                              on_waypoint_failure=settings.get("on_waypoint_failure", "next"),
+                              randomisation=Randomisation.from_dict(settings["randomisation"]) if "randomisation" in settings else NOMINAL,
+                              final_approach=FinalApproach(**settings.get("final_approach", {"enabled": False})))
     rows = []
     for obj in [o for o in a.objects.split(",") if o]:
         job = trial_job(Trial(obj, a.pair, 0, a.condition), pairs, plans, args, keep_trajectory=True)

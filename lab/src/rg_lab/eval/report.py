@@ -11,6 +11,15 @@ from .trials import CONDITION_NAMES, CONDITIONS, LABELS, OBJECTS
 
 
 # ------------------------------------------------------------------ reporting
+def final_pos_error_m(row: dict) -> float:
+    """Fig. 6's final position error: after the final approach (rows from before it: the run's end)."""
+    return row.get("final_pos_error_m", row["pos_error_m"])
+
+
+def final_orientation_error(row: dict) -> float:
+    return row.get("final_orientation_error", row["orientation_error"])
+
+
 def summarise(rows: list[dict]) -> list[dict]:
     out = []
     for obj in OBJECTS:
@@ -18,13 +27,17 @@ def summarise(rows: list[dict]) -> list[dict]:
             rs = [r for r in rows if r["object"] == obj and r["condition"] == c and r["grasp_ok"]]
             if not rs:
                 continue
-            ep = np.array([1000 * r["pos_error_m"] for r in rs])
-            eq = np.array([r["orientation_error"] for r in rs])
+            ep = np.array([1000 * final_pos_error_m(r) for r in rs])
+            eq = np.array([final_orientation_error(r) for r in rs])
             st = np.array([r["steps"] for r in rs])
             out.append({"object": obj, "label": LABELS[obj], "condition": c, "trials": len(rs),
                         "success_rate": float(np.mean([r["success"] for r in rs])),
+                        "final_success_rate": float(np.mean([final_pos_error_m(r) < 0.005 and final_orientation_error(r) < 0.05
+                                                             for r in rs])),
                         "pos_error_mm_mean": float(ep.mean()), "pos_error_mm_std": float(ep.std()),
+                        "pos_error_mm_median": float(np.median(ep)),
                         "orientation_error_mean": float(eq.mean()), "orientation_error_std": float(eq.std()),
+                        "orientation_error_median": float(np.median(eq)),
                         "steps_mean": float(st.mean()), "steps_std": float(st.std()),
                         "plan_found_rate": float(np.mean([r["plan_found"] for r in rs])) if c != "c3" else float("nan")})
     return out
@@ -32,13 +45,19 @@ def summarise(rows: list[dict]) -> list[dict]:
 
 def markdown(summary: list[dict], settings: dict, rows: list[dict]) -> str:
     lines = ["# Ablation in simulation (paper section V-A, Fig. 6)", "", f"Settings: `{json.dumps(settings)}`", "",
-             "| object | condition | trials | success | e_p mm (mean ± sd) | e_q eq. 5 (mean ± sd) | steps (mean ± sd) | plan found |",
-             "|---|---|---|---|---|---|---|---|"]
+             "Success: at (5 mm, eq. 5 < 0.05) on the true pose when the controller's run ended. Final errors (Fig. 6): "
+             "after it went on towards the goal until no progress; 'final within' is the share of trials whose final "
+             "errors are within (5 mm, 0.05).", "",
+             "| object | condition | trials | success | final within | final e_p mm (mean ± sd; median) | "
+             "final e_q eq. 5 (mean ± sd; median) | steps (mean ± sd) | plan found |",
+             "|---|---|---|---|---|---|---|---|---|"]
     for s in summary:
         pf = "–" if s["condition"] == "c3" else f"{100 * s['plan_found_rate']:.0f} %"
         lines.append(f"| {s['label']} {s['object']} | {s['condition']} | {s['trials']} | {100 * s['success_rate']:.0f} % | "
-                     f"{s['pos_error_mm_mean']:.1f} ± {s['pos_error_mm_std']:.1f} | {s['orientation_error_mean']:.3f} ± "
-                     f"{s['orientation_error_std']:.3f} | {s['steps_mean']:.0f} ± {s['steps_std']:.0f} | {pf} |")
+                     f"{100 * s['final_success_rate']:.0f} % | "
+                     f"{s['pos_error_mm_mean']:.1f} ± {s['pos_error_mm_std']:.1f}; {s['pos_error_mm_median']:.1f} | "
+                     f"{s['orientation_error_mean']:.3f} ± {s['orientation_error_std']:.3f}; {s['orientation_error_median']:.3f} | "
+                     f"{s['steps_mean']:.0f} ± {s['steps_std']:.0f} | {pf} |")
     groups = (("Objects B-E together", ("cube",)), ("Objects B-D together (condition 1's objects)", ("cube", "prism_w_handle")))
     for title, left_out in groups:
         lines += ["", f"{title}:", ""]
@@ -46,8 +65,8 @@ def markdown(summary: list[dict], settings: dict, rows: list[dict]) -> str:
             rs = [r for r in rows if r["condition"] == c and r["object"] not in left_out and r["grasp_ok"]]
             if rs:
                 lines.append(f"- {c} ({CONDITION_NAMES[c]}): success {100 * np.mean([r['success'] for r in rs]):.0f} % of "
-                             f"{len(rs)} trials; final e_p {1000 * np.mean([r['pos_error_m'] for r in rs]):.1f} mm, "
-                             f"e_q {np.mean([r['orientation_error'] for r in rs]):.3f} (means)")
+                             f"{len(rs)} trials; final e_p {1000 * np.mean([final_pos_error_m(r) for r in rs]):.1f} mm, "
+                             f"e_q {np.mean([final_orientation_error(r) for r in rs]):.3f} (means)")
     return "\n".join(lines) + "\n"
 
 

@@ -38,6 +38,7 @@ import zenoh
 from rg_common import codec, hand, keys
 from rg_common.clock import hand_time
 from rg_common.contact_geometry import BoxShape, object_shape
+from rg_common.feasibility import require_feasible
 from rg_common.errors import MessageError
 from rg_common.geometry import Pose, pose_errors
 from rg_common.latest import Latest
@@ -87,6 +88,9 @@ class ServiceConfig:
     straight_without_plan: bool = True
     """When the planner finds no path: drive straight to the goal (as ``rg eval`` does), or
     answer ``no plan found`` without moving."""
+    check_feasibility: bool = True
+    """Refuse a goal the open hand could not hold there (``rg_common.feasibility``) with
+    ``reply_err`` ``infeasible_pose``."""
 
 
 def add_args(p: argparse.ArgumentParser) -> None:
@@ -104,6 +108,8 @@ def add_args(p: argparse.ArgumentParser) -> None:
                    default=ServiceConfig.straight_without_plan,
                    help="when the planner finds no path, drive straight to the goal; --no-straight-without-plan "
                         "answers 'no plan found' without moving (default: straight)")
+    p.add_argument("--feasibility-check", action=argparse.BooleanOptionalAction, default=ServiceConfig.check_feasibility,
+                   help="refuse goals the hand could not hold (reply_err infeasible_pose; default: on)")
     p.add_argument("--plan-timeout-s", type=float, default=ServiceConfig.plan_timeout_s,
                    help="how long to wait for srv/plan (default: %(default)s s)")
 
@@ -112,7 +118,7 @@ def service_config_from_args(args: argparse.Namespace) -> ServiceConfig:
     return ServiceConfig(deadline_s=args.deadline_s, pose_deadline_s=args.pose_deadline_s,
                          plan_timeout_s=args.plan_timeout_s, max_steps_per_waypoint=args.max_steps_per_waypoint,
                          execution=ExecutionConfig(WaypointFailure(args.on_waypoint_failure)),
-                         straight_without_plan=args.straight_without_plan)
+                         straight_without_plan=args.straight_without_plan, check_feasibility=args.feasibility_check)
 
 
 class _Holding(Exception):
@@ -189,6 +195,8 @@ class ControllerApp:
         if not hand.in_workspace(req.goal.position):
             raise MessageError(f"goal position {list(req.goal.pos_m)} outside the workspace "
                                f"±{hand.WORKSPACE_HALF_EXTENT_M} m", "out_of_workspace")
+        if self.cfg.check_feasibility:
+            require_feasible(req.object, req.goal)
         deadline = time.monotonic() + req.timeout_s
         # only samples published after the request arrived count: a pose from before a reset
         # (still younger than the deadline) would otherwise look like a jump, i.e. a drop

@@ -36,6 +36,7 @@ from typing import ClassVar
 import numpy as np
 from rg_common import hand, keys
 from rg_common.errors import MessageError
+from rg_common.feasibility import require_feasible
 from rg_common.clock import hand_time
 from rg_common.latest import Latest
 from rg_common.messages import TIMEOUT_MAX_S, PlanEvent, PlanReply, PlanRequest, RollerState
@@ -72,6 +73,8 @@ class ServiceConfig:
     max_timeout_s: float = DEFAULT_MAX_TIMEOUT_S
     trace_max_nodes: int = DEFAULT_TRACE_MAX_NODES
     publish_events: bool = True
+    check_feasibility: bool = True
+    """Refuse a goal of a named object that the open hand could not hold (``infeasible_pose``)."""
     planner: PlannerConfig = field(default_factory=PlannerConfig)
     """Everything but max_iterations and timeout_s, which each request sets."""
 
@@ -140,13 +143,15 @@ def reply_of(result: PlanResult, scorer: str, robust: bool) -> PlannerReply:
         restarts=len(result.restarts))
 
 
-def check_request(req: PlanRequest, max_timeout_s: float) -> None:
+def check_request(req: PlanRequest, max_timeout_s: float, check_feasibility: bool = True) -> None:
     """Checks the codec does not make (it knows no workspace and no service limits)."""
     for name, pose in (("start", req.start), ("goal", req.goal)):
         if not hand.in_workspace(pose.pos_m):
             raise MessageError(f"PlanRequest.{name}.pos_m {[round(x, 6) for x in pose.pos_m]} outside the workspace "
                                f"(|x|, |y|, |z| <= {hand.WORKSPACE_HALF_EXTENT_M} m around the grasp-frame origin)",
                                "out_of_workspace")
+    if check_feasibility and req.object is not None:
+        require_feasible(req.object, req.goal)
     if req.timeout_s > max_timeout_s:
         raise MessageError(f"PlanRequest.timeout_s: {req.timeout_s} s above this planner's limit of {max_timeout_s} s",
                            "out_of_range")
@@ -183,7 +188,7 @@ class PlannerApp:
     def handle(self, req: PlanRequest) -> PlannerReply:
         if self.node.stopping:
             raise MessageError("the planner is stopping", "unavailable")
-        check_request(req, self.config.max_timeout_s)
+        check_request(req, self.config.max_timeout_s, self.config.check_feasibility)
         scoring = self.provider.for_request(req)
         cfg = replace(self.config.planner, max_iterations=req.max_iterations, timeout_s=req.timeout_s)
         result = plan(req.start, req.goal, scoring.scorer, scoring.cloud, cfg, seed=req.seed, clock=self.clock)
@@ -240,6 +245,8 @@ def add_args(p: argparse.ArgumentParser) -> None:
     g.add_argument("--trace-max-nodes", type=int, default=DEFAULT_TRACE_MAX_NODES,
                    help="largest tree sent on event/planner/plan (default: %(default)s)")
     g.add_argument("--no-events", action="store_true", help="do not publish plan events")
+    g.add_argument("--feasibility-check", action=argparse.BooleanOptionalAction, default=True,
+                   help="refuse goals of a named object the hand could not hold (reply_err infeasible_pose; default: on)")
 
 
 def service_config_from_args(args: argparse.Namespace) -> ServiceConfig:
@@ -247,7 +254,7 @@ def service_config_from_args(args: argparse.Namespace) -> ServiceConfig:
     planner = replace(PlannerConfig(), restarts=args.restarts, robust_copies=ROBUST_COPIES_ON if args.robust else 0,
                       threshold=args.threshold, batch_directions=args.batch_directions)
     return ServiceConfig(workers=args.workers, max_timeout_s=args.max_timeout_s, trace_max_nodes=args.trace_max_nodes,
-                         publish_events=not args.no_events, planner=planner)
+                         publish_events=not args.no_events, check_feasibility=args.feasibility_check, planner=planner)
 
 
 def provider_from_args(args: argparse.Namespace) -> ScorerProvider:

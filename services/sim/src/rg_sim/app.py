@@ -28,6 +28,7 @@ import numpy as np
 
 from rg_common import hand, keys
 from rg_common.errors import MessageError
+from rg_common.feasibility import require_feasible
 from rg_common.geometry import Pose
 from rg_common.camera import load_setup
 from rg_common.messages import CameraImage, ImuSample, JointCommand, ObjectPose, ResetReply, ResetRequest, RollerState
@@ -122,6 +123,7 @@ class SimService:
             raise MessageError(
                 f"ResetRequest.pose.pos_m {list(req.pose.pos_m)} lies more than {RESET_POSE_MARGIN_M} m outside the workspace "
                 f"box +-{list(hand.WORKSPACE_HALF_EXTENT_M)} m", "out_of_range")
+        require_feasible(req.object, req.pose, "reset", workspace_margin_m=RESET_POSE_MARGIN_M)
         t0 = self._mono()
         with self.lock:
             res = self.sim.reset(req.object, req.pose, req.seed, GraspConfig())

@@ -44,6 +44,9 @@ class GraspConfig:
     """A settled object further than this outside the workspace box counts as not grasped."""
     bisection_iterations: int = 40
     distance_horizon_m: float = 0.2
+    pivot_noise_rad: float = 0.0
+    """Standard deviation of the pivots' initial angles (0: every pivot starts at 0); drawn from
+    the reset's seed, like the rollers' angles (the evaluation's initial joint noise)."""
 
 
 @dataclass(frozen=True)
@@ -189,14 +192,18 @@ class HandSim:
 
 
 # ---------------------------------------------------------------------- grasp
-def open_configuration(rng: np.random.Generator) -> np.ndarray:
-    """Fingers fully open, palm fully down, pivots at 0, rollers at seeded random angles."""
+def open_configuration(rng: np.random.Generator, pivot_noise_rad: float = 0.0) -> np.ndarray:
+    """Fingers fully open, palm fully down, pivots at 0 (plus Gaussian noise of
+    ``pivot_noise_rad``, clipped to their limits), rollers at seeded random angles."""
     q = np.zeros(hand.N_JOINTS)
     for i in BASE_INDICES:
         q[i] = hand.JOINT_UPPER[i]
     q[PALM_INDEX] = hand.JOINT_LOWER[PALM_INDEX]
     for i in ROLLER_INDICES:
         q[i] = rng.uniform(-math.pi, math.pi)
+    if pivot_noise_rad > 0:
+        idx = list(PIVOT_INDICES)
+        q[idx] = np.clip(rng.normal(0.0, pivot_noise_rad, len(idx)), hand.JOINT_LOWER[idx], hand.JOINT_UPPER[idx])
     return q
 
 
@@ -251,7 +258,7 @@ def close_fingers(sim: HandSim, q: np.ndarray, contact_q: np.ndarray, targets: n
 
 def grasp(sim: HandSim, pose: Pose, rng: np.random.Generator, cfg: GraspConfig) -> GraspResult:
     """Close the hand on an object placed at ``pose`` (see module doc of this package's README)."""
-    q = open_configuration(rng)
+    q = open_configuration(rng, cfg.pivot_noise_rad)
     sim.set_joint_positions(q)
     placed = pose
     sim.set_object_pose(placed)
