@@ -9,6 +9,7 @@ serves a new request without restarting the controller.
 from __future__ import annotations
 
 import threading
+import math
 import time
 
 import msgpack
@@ -84,6 +85,13 @@ def test_goal_outside_the_workspace_is_refused(stack):
     with pytest.raises(ServiceError) as e:
         call(s, keys.srv_manipulate(), ManipulateRequest("cube", Pose.of([0.05, 0, 0], [1, 0, 0, 0]), False, 5.0), ManipulateReply, 10.0)
     assert e.value.error == "out_of_workspace"
+    # a goal the open hand could not hold (the rectangular prism turned 90 deg about z overlaps
+    # fingers B and C even fully open) is refused before anything moves
+    c = math.cos(math.pi / 4)
+    with pytest.raises(ServiceError) as e:
+        call(s, keys.srv_manipulate(), ManipulateRequest("rectangular", Pose.of([0, 0, 0], [c, 0, 0, c]), False, 5.0),
+             ManipulateReply, 10.0)
+    assert e.value.error == "infeasible_pose" and "finger B" in e.value.detail
     # a malformed request from a plain client gets the codec's error, the service lives on
     replies = list(s.get(keys.srv_manipulate(), payload=msgpack.packb({"object": "cube", "goal": {"pos_m": [0, 0, 0], "quat_wxyz": [0, 0, 0, 0]}}), timeout=10))
     assert replies[0].err is not None

@@ -109,6 +109,9 @@ def _bad(**change) -> dict:
 _DROP = object()
 POSE_OUT = {"pos_m": [0.025, 0.0, 0.0], "quat_wxyz": [1.0, 0.0, 0.0, 0.0]}
 POSE_FAR = {"pos_m": [0.0, 0.0, 2.0], "quat_wxyz": [1.0, 0.0, 0.0, 0.0]}
+# the rectangular prism turned 90 deg about z: its long sides overlap fingers B and C even
+# with the hand fully open (rg_common.feasibility)
+POSE_INFEASIBLE = {"pos_m": [0.0, 0.0, 0.0], "quat_wxyz": [math.cos(math.pi / 4), 0.0, 0.0, math.sin(math.pi / 4)]}
 CLOUD = ellipsoid_cloud(200)
 INVALID = [
     ("unknown object", _bad(object="teapot"), "unknown_value"),
@@ -131,6 +134,7 @@ INVALID = [
     ("start outside the workspace", _bad(start=POSE_OUT), "out_of_workspace"),
     ("goal outside the workspace", _bad(goal=POSE_OUT), "out_of_workspace"),
     ("goal metres away", _bad(goal=POSE_FAR), "out_of_range"),
+    ("goal the hand cannot hold", _bad(object="rectangular", goal=POSE_INFEASIBLE), "infeasible_pose"),
     ("goal missing", _bad(goal=_DROP), "missing_field"),
     ("zero iterations", _bad(max_iterations=0), "out_of_range"),
     ("absurd iterations", _bad(max_iterations=10**9), "out_of_range"),

@@ -13,6 +13,7 @@ import socket
 import subprocess
 import sys
 import threading
+import math
 import time
 
 import msgpack
@@ -158,6 +159,13 @@ def test_invalid_reset_gets_error_reply_and_changes_nothing(stack):
         body = r.err.payload.to_bytes()
         err = msgpack.unpackb(body, raw=False) if not body.startswith(b"{") else __import__("json").loads(body)
         assert err["error"] and err["detail"]
+    # a pose the open hand cannot hold (the rectangular prism turned 90 deg about z: its long
+    # sides overlap fingers B and C even fully open) is refused by the shared feasibility test
+    c = math.cos(math.pi / 4)
+    r = _get(client, f"{PREFIX}/srv/sim/reset",
+             msgpack.packb({"object": "rectangular", "pose": {"pos_m": [0, 0, 0], "quat_wxyz": [c, 0, 0, c]}}))
+    err = msgpack.unpackb(r.err.payload.to_bytes(), raw=False)
+    assert err["error"] == "infeasible_pose" and "finger B" in err["detail"], err
     time.sleep(0.1)
     after = w.latest["position"]
     assert max(abs(a - b) for a, b in zip(before, after)) < 0.02

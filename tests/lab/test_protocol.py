@@ -1,0 +1,134 @@
+"""The evaluation protocol (``rg_lab.eval.protocol``): feasible pairs, randomisation that changes
+the physics, the tracked pose's latency and noise, and the final errors' run until no progress."""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass
+
+import numpy as np
+import pytest
+
+from rg_common.contact_geometry import object_shape
+from rg_common.feasibility import grasp_feasibility
+from rg_common.geometry import Pose, quat_angle_between, quat_from_axis_angle
+from rg_lab.eval.protocol import (NOMINAL, FinalApproach, Randomisation, TrackedPoseModel, apply_mass_scale,
+                                  draw_feasible_pairs)
+from rg_lab.eval.trials import trial_perturbation
+
+
+@dataclass(frozen=True)
+class _Obs:
+    object_pos_m: np.ndarray
+    object_quat_wxyz: np.ndarray
+
+
+def test_the_tracked_pose_is_exactly_the_latency_old_without_noise():
+    model = TrackedPoseModel(latency_steps=6, pos_noise_m=0.0, rot_noise_rad=0.0, rng=np.random.default_rng(0))
+    seen = [model(_Obs(np.array([0.001 * k, 0, 0]), np.array([1.0, 0, 0, 0]))).object_pos_m[0] for k in range(20)]
+    # the oldest known pose until six are known, then the pose of six periods ago
+    assert seen[:7] == [0.0] * 7
+    assert np.allclose(seen[6:], 0.001 * np.arange(0, 14))
+
+
+def test_the_tracked_pose_noise_has_the_stated_size():
+    sigma_p, sigma_r = 0.0003, math.radians(0.3)
+    model = TrackedPoseModel(0, sigma_p, sigma_r, np.random.default_rng(1))
+    q0 = quat_from_axis_angle([1, 1, 0], 0.7)
+    out = [model(_Obs(np.zeros(3), q0)) for _ in range(4000)]
+    pos = np.array([o.object_pos_m for o in out])
+    assert np.allclose(pos.std(axis=0), sigma_p, rtol=0.08) and np.allclose(pos.mean(axis=0), 0.0, atol=3e-5)
+    # a rotation vector with per-axis sd sigma has a mean squared angle of 3 sigma^2 (chi-square, 3 dof)
+    angles = np.array([quat_angle_between(o.object_quat_wxyz, q0) for o in out])
+    assert np.mean(angles ** 2) == pytest.approx(3 * sigma_r ** 2, rel=0.08)
+    assert all(abs(np.linalg.norm(o.object_quat_wxyz) - 1.0) < 1e-12 for o in out[:50])
+
+
+def test_draws_are_per_trial_and_reproducible():
+    r = Randomisation()
+    a, b = trial_perturbation(r, "cube", 0, 0, 0), trial_perturbation(r, "cube", 0, 1, 0)
+    assert a == trial_perturbation(r, "cube", 0, 0, 0)
+    assert a.seed != b.seed and a.friction_scale != b.friction_scale and a.mass_scale != b.mass_scale
+    draws = [trial_perturbation(r, "mug", p, k, 3) for p in range(10) for k in range(10)]
+    fr, ms = np.array([d.friction_scale for d in draws]), np.array([d.mass_scale for d in draws])
+    assert fr.min() >= 0.8 and fr.max() <= 1.2 and fr.max() - fr.min() > 0.3
+    assert ms.min() >= 0.8 and ms.max() <= 1.2 and ms.max() - ms.min() > 0.3
+    n = trial_perturbation(NOMINAL, "cube", 0, 3, 0)
+    assert n.friction_scale == 1.0 and n.mass_scale == 1.0
+    with pytest.raises(ValueError):
+        Randomisation(mass_range=(1.2, 0.8))
+    with pytest.raises(ValueError):
+        Randomisation(tracking_latency_s=math.nan)
+    assert Randomisation.from_dict(r.to_dict()) == r
+
+
+def test_a_heavier_object_sags_lower_in_the_same_grasp(sim):
+    """The mass scale changes the physics: under the same grip, gravity pulls a heavier cube
+    further down (the roller contacts are compliant), and the scale is undone afterwards."""
+    sim.load("cube")
+    mass0 = float(sim.model.body_mass[sim.object_body])
+    z = {}
+    for scale in (0.8, 1.2):
+        sim.load("cube")
+        restore = apply_mass_scale(sim, scale)
+        try:
+            assert sim.model.body_mass[sim.object_body] == pytest.approx(mass0 * scale)
+            res = sim.reset("cube", Pose.identity(), seed=0)
+            assert res.ok, res.reason
+            z[scale] = res.pose.position[2]
+        finally:
+            restore()
+    assert z[1.2] < z[0.8] - 1e-6, z
+    assert sim.model.body_mass[sim.object_body] == mass0
+
+
+def test_pivot_noise_changes_the_initial_pivots_and_zero_noise_does_not():
+    from rg_common import hand
+    from rg_sim.sim import PIVOT_INDICES, open_configuration
+
+    q0 = open_configuration(np.random.default_rng(5))
+    assert np.all(q0[list(PIVOT_INDICES)] == 0.0)
+    qs = np.array([open_configuration(np.random.default_rng(k), math.radians(3.0))[list(PIVOT_INDICES)] for k in range(300)])
+    assert qs.std() == pytest.approx(math.radians(3.0), rel=0.12)
+    # the rollers draw first: the same seed gives the same roller angles with or without noise
+    rollers = [hand.JOINT_INDEX[f"{f.name}_roller"] for f in hand.FINGERS]
+    assert np.array_equal(open_configuration(np.random.default_rng(5), 0.05)[rollers], q0[rollers])
+
+
+def test_feasible_pairs_pass_the_shared_test_and_the_sims_grasp(sim):
+    pairs, stats = draw_feasible_pairs("rectangular", 3, np.random.default_rng(2), sim=sim)
+    shape = object_shape("rectangular")
+    for start, goal in pairs:
+        for p in (start, goal):
+            assert grasp_feasibility(shape, p).ok
+            assert sim.reset("rectangular", p, seed=0).ok
+    assert stats["drawn"] == 6 + stats["infeasible"] + stats["sim_grasp_failed"]
+    # the long prism is infeasible in many orientations: the draw really rejects poses
+    assert stats["infeasible"] > 0
+
+
+@pytest.mark.slow
+def test_randomised_repeats_differ_and_the_final_approach_goes_on_past_the_tolerance():
+    """Two repeats of the same trial differ (not equal to 1 um; with the nominal protocol they
+    are equal to 1e-12: the rollers are spheres, their initial angles change nothing); the final
+    approach runs past the 5 mm / 0.05 tolerance and ends no farther from the goal than the run
+    did. (The run's REACHED is judged on the tracked pose; whether the truth is inside the
+    tolerance too is the trial's success, not asserted here.)"""
+    import argparse
+
+    from rg_lab.eval.execution import run_trial, trial_job
+    from rg_lab.eval.trials import Trial
+
+    start = Pose.identity()
+    goal = Pose.of([0.003, 0.0, 0.0], quat_from_axis_angle([0, 0, 1], math.radians(11)))
+    args = argparse.Namespace(seed=0, steps_per_waypoint=600, on_waypoint_failure="next",
+                              randomisation=Randomisation(), final_approach=FinalApproach(cap_steps=400))
+    rows = [run_trial(trial_job(Trial("cube", 0, r, "c3"), {"cube": [(start, goal)]}, {}, args)) for r in (0, 1)]
+    for row in rows:
+        assert row["grasp_ok"] and row["termination"] == "reached", row
+        assert row["approach_steps"] > 0 and row["final_pos_error_m"] < 0.005 and row["final_orientation_error"] < 0.05
+        assert (row["final_pos_error_m"] / 0.005 + row["final_orientation_error"] / 0.05
+                <= row["pos_error_m"] / 0.005 + row["orientation_error"] / 0.05 + 0.05)
+    a, b = (np.array(r["final"]["pos_m"]) for r in rows)
+    assert np.linalg.norm(a - b) > 1e-6
+    assert rows[0]["mass_scale"] != rows[1]["mass_scale"]
