@@ -108,12 +108,11 @@ def test_feasible_pairs_pass_the_shared_test_and_the_sims_grasp(sim):
 
 
 @pytest.mark.slow
-def test_randomised_repeats_differ_and_the_final_approach_goes_on_past_the_tolerance():
+def test_randomised_repeats_differ_and_a_run_cut_short_goes_on_until_no_progress():
     """Two repeats of the same trial differ (not equal to 1 um; with the nominal protocol they
-    are equal to 1e-12: the rollers are spheres, their initial angles change nothing); the final
-    approach runs past the 5 mm / 0.05 tolerance and ends no farther from the goal than the run
-    did. (The run's REACHED is judged on the tracked pose; whether the truth is inside the
-    tolerance too is the trial's success, not asserted here.)"""
+    agree to 1e-12 m: the rollers are spheres, their initial angles change nothing). An 11 deg
+    turn takes the controller about 40-70 steps: with a 15-step budget the run times out far
+    from the goal, and the final approach goes on until the controller ends by itself."""
     import argparse
 
     from rg_lab.eval.execution import run_trial, trial_job
@@ -121,14 +120,24 @@ def test_randomised_repeats_differ_and_the_final_approach_goes_on_past_the_toler
 
     start = Pose.identity()
     goal = Pose.of([0.003, 0.0, 0.0], quat_from_axis_angle([0, 0, 1], math.radians(11)))
-    args = argparse.Namespace(seed=0, steps_per_waypoint=600, on_waypoint_failure="next",
-                              randomisation=Randomisation(), final_approach=FinalApproach(cap_steps=400))
-    rows = [run_trial(trial_job(Trial("cube", 0, r, "c3"), {"cube": [(start, goal)]}, {}, args)) for r in (0, 1)]
+    pairs = {"cube": [(start, goal)]}
+
+    def trial(r, randomisation, steps):
+        args = argparse.Namespace(seed=0, steps_per_waypoint=steps, on_waypoint_failure="next",
+                                  randomisation=randomisation, final_approach=FinalApproach(cap_steps=600))
+        return run_trial(trial_job(Trial("cube", 0, r, "c3"), pairs, {}, args))
+
+    rows = [trial(r, Randomisation(), 15) for r in (0, 1)]
     for row in rows:
-        assert row["grasp_ok"] and row["termination"] == "reached", row
-        assert row["approach_steps"] > 0 and row["final_pos_error_m"] < 0.005 and row["final_orientation_error"] < 0.05
-        assert (row["final_pos_error_m"] / 0.005 + row["final_orientation_error"] / 0.05
-                <= row["pos_error_m"] / 0.005 + row["orientation_error"] / 0.05 + 0.05)
+        assert row["grasp_ok"] and row["termination"] == "timeout" and row["steps"] == 15, row
+        assert not row["success"] and row["orientation_error"] > 0.05
+        assert row["approach_steps"] > 0 and row["approach_termination"] in ("reached", "stuck")
+        assert row["final_orientation_error"] < row["orientation_error"]
     a, b = (np.array(r["final"]["pos_m"]) for r in rows)
     assert np.linalg.norm(a - b) > 1e-6
-    assert rows[0]["mass_scale"] != rows[1]["mass_scale"]
+    n0, n1 = (trial(r, NOMINAL, 15) for r in (0, 1))
+    assert np.linalg.norm(np.subtract(n0["final"]["pos_m"], n1["final"]["pos_m"])) < 1e-9
+    # a run that ends by itself is not continued
+    done = trial(0, NOMINAL, 600)
+    assert done["termination"] == "reached" and done["approach_steps"] == 0
+    assert done["final_pos_error_m"] == done["pos_error_m"]

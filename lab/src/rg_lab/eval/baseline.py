@@ -102,7 +102,7 @@ def main(argv: list[str] | None = None) -> int:
     p.add_argument("--processes", type=int, default=2)
     p.add_argument("--nominal", action="store_true", help="no randomisation (nominal physics, the true pose)")
     p.add_argument("--final-approach", action=argparse.BooleanOptionalAction, default=True,
-                   help="read the final errors after the controller went on until no progress (default: on)")
+                   help="final errors where the run ends by itself: a run the budget cut short goes on until no progress (default: on)")
     p.add_argument("--out", default="results/controller_baseline", help="output folder (default: %(default)s)")
     args = p.parse_args(argv)
     objects = [o for o in args.objects.split(",") if o]

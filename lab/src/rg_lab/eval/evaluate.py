@@ -13,9 +13,10 @@ roller-object friction x 0.8-1.2, the object's mass x 0.8-1.2, the pivots' initi
 (3 deg sd) and the rollers') and the controller sees a tracked pose 60 ms old with 0.3 mm /
 0.3 deg noise per axis (``--nominal``: none of it). Every condition runs on the same trials.
 Metrics: success at (5 mm, eq. 5 < 0.05) when the controller's own run ends, judged on the true
-pose; the paper's Fig. 6 final position error (Euclidean), final orientation error (eq. 5) read
-after the controller went on until it made no more progress (``--no-final-approach``: at the
-end of its run); control steps of the run. The settings file states all of it.
+pose; the paper's Fig. 6 final position error (Euclidean) and final orientation error (eq. 5)
+where the run ends by itself (a run the 600-step budget cut short goes on until no progress,
+3000 steps at most; ``--no-final-approach``: at the end of the budget); control steps of the
+run. The settings file states all of it (docs/evaluation_protocol.md).
 
 Planning happens once per (object, pair, condition) from the requested start with the
 planner's defaults (seeded by the pair); when no path is found the trial drives straight to
@@ -87,7 +88,7 @@ def add_arguments(e: argparse.ArgumentParser) -> None:
     e.add_argument("--nominal", action="store_true",
                    help="no randomisation: nominal friction and mass, pivots at 0, the true pose without delay")
     e.add_argument("--final-approach", action=argparse.BooleanOptionalAction, default=True,
-                   help="read the final errors after the controller went on until no progress (default: on)")
+                   help="final errors where the run ends by itself: a run the budget cut short goes on until no progress (default: on)")
     e.add_argument("--processes", type=int, default=2)
     e.add_argument("--record", action=argparse.BooleanOptionalAction, default=True, help="Rerun recordings of pair 0 (default: on)")
     e.add_argument("--quick", action="store_true", help="CI size: cube and prism_w_handle, 1 pair, 1 repeat, 150 steps")

@@ -21,7 +21,8 @@ _SIM: dict = {}
 def run_trial(job: dict) -> dict:
     """One trial in this process's ``HandSim`` under the protocol (:mod:`rg_lab.eval.protocol`):
     the perturbation applied, the tracked pose fed to the controller, success judged on the
-    truth when the controller's own run ends, final errors after it went on until no progress."""
+    truth when the controller's own run ends, final errors where it ends by itself (a run the
+    budget cut short goes on until no progress)."""
     from rg_controller.core import ControllerConfig
     from rg_controller.core.execution import ExecutionConfig
     from rg_controller.policy import WaypointPolicy
@@ -60,6 +61,7 @@ def run_trial(job: dict) -> dict:
                 "episodes": [[i, t.value, n] for i, t, n in run.outcomes],
                 "waypoints": len(wps), "success": bool(e_p < 0.005 and e_q < 0.05),
                 "final_pos_error_m": fe_p, "final_orientation_error": fe_q, "approach_steps": policy.approach_steps,
+                "approach_termination": policy.approach_termination,
                 "final": final.to_dict()})
     if job.get("keep_trajectory"):
         row["trajectory"] = {"pos_m": traj.object_pos_m[::2].tolist(), "quat_wxyz": traj.object_quat_wxyz[::2].tolist(),

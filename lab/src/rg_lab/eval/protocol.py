@@ -13,9 +13,9 @@
   (:class:`TrackedPoseModel`). Success and errors are always judged on the true pose.
 * **Two readings of one trial** (:class:`FinalErrorPolicy`): success is the controller's own
   run (its step budget and termination, what ``srv/manipulate`` would answer) judged on the
-  truth at 5 mm and eq. 5 < 0.05; the *final errors* of Fig. 6 are read after the controller
-  went on towards the goal until it made no more progress (tolerances 0.5 mm / 0.005, the
-  stuck test on them, ``final_cap_steps`` at most).
+  truth at 5 mm and eq. 5 < 0.05; the *final errors* of Fig. 6 are read where the run ends by
+  itself (reached, stuck, dropped): a run the budget cut short goes on until no progress, with a
+  generous cap (:class:`FinalApproach`).
 
 The defaults are sized from the tracker's measured errors (``benchmarks/results/bench_tracker.json``:
 median 0.31 mm / 0.13 deg against the truth at exposure time, exposure-to-pose latency median
@@ -167,26 +167,24 @@ class TrackedPoseModel:
 # ------------------------------------------------------------------ the trial's two readings
 @dataclass(frozen=True)
 class FinalApproach:
-    """How the final errors are read: the controller goes on towards the goal after its own run
-    until no progress (or the cap)."""
+    """How the final errors are read (the paper's Fig. 6): a run the step budget cut short
+    (TIMEOUT) goes on towards the goal until it ends by itself (reached, stuck: no progress,
+    dropped) or ``cap_steps`` more steps; a run that ended by itself is not continued."""
 
     enabled: bool = True
-    pos_tol_m: float = 0.0005
-    ori_tol: float = 0.005
-    stuck_window_steps: int = 150
-    """No improvement of 0.2 x (0.5 mm, 0.005) of the progress metric for this many steps: no progress."""
-    cap_steps: int = 1500
+    cap_steps: int = 2400
+    """Generous: with the 600-step budget, 3000 steps (30 s) in all."""
 
     def config(self, base):
-        return replace(base, reach_pos_tol_m=self.pos_tol_m, reach_ori_tol=self.ori_tol,
-                       stuck_window_steps=self.stuck_window_steps, max_steps=self.cap_steps)
+        return replace(base, max_steps=self.cap_steps)
 
 
 class FinalErrorPolicy:
     """Batch policy: ``run`` (the controller's own execution, e.g. a ``WaypointPolicy``) fed the
-    tracked pose; when it ends, the true errors to ``goal`` are kept as the trial's outcome, then
-    (with ``approach.enabled``, and unless the object dropped) an aim-and-roll episode to the
-    goal goes on until no progress; the episode's last pose gives the final errors."""
+    tracked pose; when it ends, the true errors to ``goal`` are kept as the trial's outcome (its
+    success); then, when the budget cut it short and ``approach.enabled``, an aim-and-roll
+    episode to the goal goes on until no progress (``FinalApproach``); the episode's last pose
+    gives the final errors."""
 
     def __init__(self, run, goal: Pose, config, object_name: str | None, tracked: TrackedPoseModel | None,
                  approach: FinalApproach = FinalApproach()):
@@ -194,6 +192,7 @@ class FinalErrorPolicy:
         self.tracked, self.approach = tracked, approach
         self.outcome_errors: tuple[float, float] | None = None
         self.approach_steps = 0
+        self.approach_termination: str | None = None
         self._second = None
 
     def __call__(self, obs):
@@ -204,7 +203,7 @@ class FinalErrorPolicy:
                 return target
             truth = Pose(tuple(obs.object_pos_m), tuple(obs.object_quat_wxyz))
             self.outcome_errors = pose_errors(self.goal, truth)
-            if not self.approach.enabled or self.run.termination.value == "dropped":
+            if not self.approach.enabled or self.run.termination.value != "timeout":
                 return None
             from rg_controller.policy import AimAndRollPolicy
 
@@ -212,7 +211,9 @@ class FinalErrorPolicy:
         if self._second is None:
             return None
         target = self._second(seen)
-        if target is not None:
+        if target is None:
+            self.approach_termination = self._second.termination.value
+        else:
             self.approach_steps += 1
         return target
 
