@@ -91,6 +91,7 @@ def main(argv: list[str] | None = None) -> int:
 
     from .execution import map_trials, trial_job
     from .protocol import NOMINAL, FinalApproach, Randomisation
+    from .primitive_steps import parse_overrides
     from .trials import Trial, draw_pairs
 
     p = argparse.ArgumentParser(prog="rg lab baseline", description=__doc__,
@@ -103,14 +104,18 @@ def main(argv: list[str] | None = None) -> int:
     p.add_argument("--nominal", action="store_true", help="no randomisation (nominal physics, the true pose)")
     p.add_argument("--final-approach", action=argparse.BooleanOptionalAction, default=True,
                    help="final errors where the run ends by itself: a run the budget cut short goes on until no progress (default: on)")
+    p.add_argument("--set", action="append", default=[], metavar="NAME=VALUE",
+                   help="ControllerConfig override, repeatable (e.g. --set reach_margin=0.1)")
     p.add_argument("--out", default="results/controller_baseline", help="output folder (default: %(default)s)")
     args = p.parse_args(argv)
     objects = [o for o in args.objects.split(",") if o]
     args.steps_per_waypoint, args.on_waypoint_failure = args.steps, "next"
     args.randomisation = NOMINAL if args.nominal else Randomisation()
     args.final_approach = FinalApproach(enabled=args.final_approach)
+    args.controller_overrides = parse_overrides(args.set)
     settings = {"objects": objects, "pairs_per_object": args.pairs, "steps": args.steps, "seed": args.seed,
-                "randomisation": args.randomisation.to_dict(), "final_approach": asdict(args.final_approach)}
+                "randomisation": args.randomisation.to_dict(), "final_approach": asdict(args.final_approach),
+                "controller_overrides": args.controller_overrides}
     out = Path(args.out)
     out.mkdir(parents=True, exist_ok=True)
     settings_path, rows_path = out / "settings.json", out / "baseline.jsonl"

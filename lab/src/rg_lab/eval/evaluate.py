@@ -89,6 +89,8 @@ def add_arguments(e: argparse.ArgumentParser) -> None:
                    help="no randomisation: nominal friction and mass, pivots at 0, the true pose without delay")
     e.add_argument("--final-approach", action=argparse.BooleanOptionalAction, default=True,
                    help="final errors where the run ends by itself: a run the budget cut short goes on until no progress (default: on)")
+    e.add_argument("--set", action="append", default=[], metavar="NAME=VALUE",
+                   help="ControllerConfig override, repeatable (e.g. --set reach_margin=0.1)")
     e.add_argument("--processes", type=int, default=2)
     e.add_argument("--record", action=argparse.BooleanOptionalAction, default=True, help="Rerun recordings of pair 0 (default: on)")
     e.add_argument("--quick", action="store_true", help="CI size: cube and prism_w_handle, 1 pair, 1 repeat, 150 steps")
@@ -117,6 +119,11 @@ def cmd_eval(args: argparse.Namespace) -> int:
     args.final_approach = FinalApproach(enabled=getattr(args, "final_approach", True))
     settings["randomisation"] = args.randomisation.to_dict()
     settings["final_approach"] = asdict(args.final_approach)
+    from .primitive_steps import parse_overrides
+
+    args.controller_overrides = parse_overrides(getattr(args, "set", None) or [])
+    if args.controller_overrides:
+        settings["controller_overrides"] = args.controller_overrides
     plans_path = out / "plans.json"
     plans = json.loads(plans_path.read_text()) if plans_path.exists() else {}
     why = check_resumable(out, settings, plans)
@@ -176,7 +183,8 @@ def cmd_eval(args: argparse.Namespace) -> int:
     md = markdown(summary, settings, rows)
     (out / "summary.md").write_text(md)
     flags = [f"--{k.replace('_', '-')}" + ("" if isinstance(v, bool) else f" {v}") for k, v in settings.items()
-             if k not in ("quick", "randomisation", "final_approach") and v is not False]
+             if k not in ("quick", "randomisation", "final_approach", "controller_overrides") and v is not False]
+    flags += [f"--set {k}={v}" for k, v in settings.get("controller_overrides", {}).items()]
     if settings["randomisation"] == NOMINAL.to_dict():
         flags.append("--nominal")
     if not settings["final_approach"]["enabled"]:

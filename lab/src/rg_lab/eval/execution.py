@@ -41,7 +41,7 @@ def run_trial(job: dict) -> dict:
         start = Pose.of(job["start"]["pos_m"], job["start"]["quat_wxyz"])
         goal = Pose.of(job["goal"]["pos_m"], job["goal"]["quat_wxyz"])
         wps = tuple(Pose.of(w["pos_m"], w["quat_wxyz"]) for w in job["waypoints"])
-        cfg = ControllerConfig(max_steps=job["steps_per_waypoint"])
+        cfg = ControllerConfig(**{**job.get("controller", {}), "max_steps": job["steps_per_waypoint"]})
         run = WaypointPolicy(wps, cfg, execution=ExecutionConfig(job["on_waypoint_failure"]), object_name=job["object"])
         tracked = TrackedPoseModel.of(randomisation, sim.control_period_s, p.seed)
         policy = FinalErrorPolicy(run, goal, cfg, job["object"], tracked, approach)
@@ -72,7 +72,8 @@ def run_trial(job: dict) -> dict:
 def trial_job(t: Trial, pairs_by_obj: dict, plans: dict, args: argparse.Namespace, keep_trajectory: bool = False) -> dict:
     """Everything a worker needs to run trial ``t`` (plain data: it goes to another process).
     ``args`` gives ``seed``, ``steps_per_waypoint``, ``on_waypoint_failure`` and optionally
-    ``randomisation`` (a :class:`Randomisation`, default the protocol's) and ``final_approach``."""
+    ``randomisation`` (a :class:`Randomisation`, default the protocol's), ``final_approach`` and
+    ``controller_overrides`` (``ControllerConfig`` fields)."""
     start, goal = pairs_by_obj[t.object][t.pair]
     p = plans[f"{t.condition}/{t.object}"][t.pair] if t.condition != "c3" else {"found": False, "waypoints": [goal.to_dict()]}
     randomisation = getattr(args, "randomisation", None) or Randomisation()
@@ -82,7 +83,7 @@ def trial_job(t: Trial, pairs_by_obj: dict, plans: dict, args: argparse.Namespac
             "randomisation": randomisation.to_dict(), "final_approach": asdict(approach),
             "perturbation": asdict(trial_perturbation(randomisation, t.object, t.pair, t.repeat, args.seed)),
             "steps_per_waypoint": args.steps_per_waypoint, "on_waypoint_failure": args.on_waypoint_failure,
-            "keep_trajectory": keep_trajectory}
+            "controller": dict(getattr(args, "controller_overrides", None) or {}), "keep_trajectory": keep_trajectory}
 
 
 def map_trials(jobs: list[dict], processes: int):

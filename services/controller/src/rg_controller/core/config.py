@@ -192,6 +192,11 @@ class ControllerConfig:
     reach_pos_tol_m: float = 0.005
     reach_ori_tol: float = 0.05
     """Paper eq. 5 error (0.05 ~ 8.1 deg)."""
+    reach_margin: float = 0.0
+    """The episode counts as reached once the measured pose is within (1 - margin) x the two
+    tolerances (the progress metric keeps the tolerances themselves). A tracked pose is noisy
+    and late while success is judged on the true pose: a margin stops the controller inside
+    the tolerance rather than on its edge (docs/evaluation_protocol.md)."""
     drop_pos_jump_m: float = 0.006
     drop_rot_jump_rad: float = math.radians(11.0)
     drop_window_steps: int = 5

@@ -1,6 +1,7 @@
 """Termination classification of a manipulation episode from the sequence of object poses.
 
-* REACHED: e_p < reach_pos_tol_m and eq. 5 error < reach_ori_tol (5 mm, 0.05).
+* REACHED: e_p < (1 - reach_margin) reach_pos_tol_m and eq. 5 error < (1 - reach_margin)
+  reach_ori_tol (5 mm, 0.05; margin 0 by default).
 * DROPPED: the pose jumped by more than drop_pos_jump_m or drop_rot_jump_rad relative to any
   of the previous drop_window_steps poses (6 mm or 11 deg within 5 control steps: the
   authors' slip criterion). The controller's own motion stays far below that (at most about
@@ -47,7 +48,8 @@ class Termination(str, Enum):
 
 
 def is_reached(config: ControllerConfig, e_p: float, e_q: float) -> bool:
-    return e_p < config.reach_pos_tol_m and e_q < config.reach_ori_tol
+    k = 1.0 - config.reach_margin
+    return e_p < k * config.reach_pos_tol_m and e_q < k * config.reach_ori_tol
 
 
 def progress_metric(config: ControllerConfig, e_p: float, e_q: float) -> float:
