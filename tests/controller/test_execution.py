@@ -93,3 +93,101 @@ def test_goal_mode_skips_the_rest_of_the_path(sim):
     assert [i for i, _, _ in policy.outcomes] == [0, 2]
     assert policy.termination is T.REACHED
     assert (policy.reached_waypoints, policy.passed_waypoints) == (1, 2)
+
+
+# ------------------------------------------------------------------ closed loop: re-planning
+def _drive_until_plan_or_end(run, pose=Pose.identity()):
+    import numpy as np
+
+    q = np.zeros(12)
+    for _ in range(100):
+        out = run.step(q, pose, q if run.state is None else None)
+        if out.needs_plan or out.targets is None:
+            return out
+    raise AssertionError("the run neither ended nor asked for a plan")
+
+
+FAR = Pose.of([0.01, 0.0, 0.0], [1, 0, 0, 0])
+SHORT = ControllerConfig(max_steps=3)  # the object never moves here: every far waypoint times out
+
+
+def test_a_failed_waypoint_asks_for_a_plan_and_the_new_path_replaces_the_rest():
+    from rg_controller.core.execution import WaypointRun, WaypointStatus as S
+
+    run = WaypointRun((FAR, FAR), SHORT, ExecutionConfig(max_replans=2))
+    out = _drive_until_plan_or_end(run)
+    assert out.needs_plan and out.targets is None and run.index == 0 and not run.done
+    assert out.ended[-1].termination is T.TIMEOUT and out.ended[-1].replan
+    here = Pose.identity()  # the new path: straight to where the object already is
+    run.replan((here,))
+    out = _drive_until_plan_or_end(run)
+    assert run.done and run.success and run.termination is T.REACHED
+    assert run.waypoints == (FAR, here) and run.replans == 1
+    assert run.waypoint_status() == (S.REPLANNED, S.REACHED)
+    with pytest.raises(RuntimeError):
+        run.replan((here,))
+
+
+def test_without_a_new_path_the_failure_rules_apply():
+    from rg_controller.core.execution import WaypointRun, WaypointStatus as S
+
+    run = WaypointRun((FAR, FAR), SHORT, ExecutionConfig(max_replans=2))
+    assert _drive_until_plan_or_end(run).needs_plan
+    run.replan(None)  # no path: the NEXT rule passes waypoint 0
+    assert run.index == 1 and run.passed_waypoints == 1
+    assert _drive_until_plan_or_end(run).needs_plan  # the goal failed too: one more try
+    run.replan(None)
+    assert run.done and not run.success and run.termination is T.TIMEOUT and run.replans == 0
+    assert run.waypoint_status() == (S.PASSED, S.FAILED)
+
+
+def test_replans_are_bounded():
+    from rg_controller.core.execution import WaypointRun, WaypointStatus as S
+
+    run = WaypointRun((FAR,), SHORT, ExecutionConfig(max_replans=2))
+    asked = 0
+    while True:
+        out = _drive_until_plan_or_end(run)
+        if not out.needs_plan:
+            break
+        asked += 1
+        run.replan((FAR,))
+    assert asked == 2 and run.replans == 2 and run.done and run.termination is T.TIMEOUT
+    assert run.waypoint_status() == (S.REPLANNED, S.REPLANNED, S.FAILED)
+    # without re-planning (the default) the run never asks
+    plain = WaypointRun((FAR,), SHORT)
+    assert not _drive_until_plan_or_end(plain).needs_plan and plain.done
+    with pytest.raises(ValueError):
+        ExecutionConfig(max_replans=-1)
+
+
+def test_an_abort_while_waiting_for_a_plan_ends_the_run_with_the_failure():
+    from rg_controller.core.execution import WaypointRun, WaypointStatus as S
+
+    run = WaypointRun((FAR, FAR), SHORT, ExecutionConfig(max_replans=1))
+    assert _drive_until_plan_or_end(run).needs_plan
+    run.abort()
+    assert run.done and run.termination is T.TIMEOUT and run.waypoint_status() == (S.FAILED, S.NOT_DRIVEN)
+
+
+@pytest.mark.slow
+def test_the_policy_replans_from_the_current_pose_in_the_sim(sim):
+    """An unreachable waypoint (4 cm along x) fails; the planner, asked from where the cube
+    is, answers with the settled start, which the controller reaches."""
+    from rg_lab.batch import EpisodeSpec, run_episode
+    from rg_controller.core.execution import WaypointStatus as S
+
+    settled = sim.reset("cube", Pose.identity(), 0).pose
+    asked = []
+
+    def planner(pose):
+        asked.append(pose)
+        return (settled,)
+
+    policy = WaypointPolicy((BEYOND_REACH, BEYOND_REACH), CFG, execution=ExecutionConfig(max_replans=1), planner=planner)
+    traj = run_episode(sim, EpisodeSpec("cube", Pose.identity(), seed=0, steps=3 * CFG.max_steps + 1), policy)
+    assert traj.grasp_ok and policy.termination is T.REACHED
+    assert len(asked) == 1 and policy.run.waypoint_status() == (S.REPLANNED, S.REACHED)
+    # asked from the pose where the failed episode left the cube, not from the start
+    k = policy.outcomes[0][2]
+    assert abs(asked[0].position[0] - traj.object_pos_m[k][0]) < 1e-9

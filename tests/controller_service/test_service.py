@@ -148,19 +148,18 @@ BEYOND_REACH = Pose.of([0.04, 0.0, 0.0], [1, 0, 0, 0])
 """Twice the workspace's half extent along x: the fingers cannot push the cube there."""
 
 
-@pytest.mark.slow
-def test_a_planned_waypoint_that_cannot_be_reached_is_passed_on_the_way_to_the_goal(stack):
-    """The test plays the planner (a real queryable on srv/plan) with a path through a waypoint
-    beyond the hand's reach: the controller gives it up (stuck or timed out), drives on to the
-    goal, reaches it, and reports the passed waypoint in its progress events."""
-    _, s, _ = stack
-    settled = _reset(s).pose
+def _manipulate_with_scripted_planner(s, answers):
+    """The test plays the planner (a real queryable on srv/plan): the i-th request gets
+    ``answers[i](request)``. Returns the requests, the reply (with the controller's added
+    fields) and the progress events."""
+    from rg_controller.app import ControllerReply
+
     goal = GOALS["rot +z 90"]
     asked: list[PlanRequest] = []
 
     def plan(req: PlanRequest) -> PlanReply:
         asked.append(req)
-        return PlanReply(True, (req.start, BEYOND_REACH, req.goal), (0.9, 0.9), 1, 3, 0.0)
+        return answers[min(len(asked), len(answers)) - 1](req)
 
     events: list[ProgressEvent] = []
     planner = s.declare_queryable(keys.srv_plan(), lambda q: answer_query(q, keys.srv_plan(), PlanRequest, plan))
@@ -168,17 +167,55 @@ def test_a_planned_waypoint_that_cannot_be_reached_is_passed_on_the_way_to_the_g
         codec.decode(ProgressEvent, smp.payload.to_bytes())))
     try:
         reply = call(s, keys.srv_manipulate(), ManipulateRequest("cube", goal, use_planner=True, timeout_s=40.0),
-                     ManipulateReply, 60.0)
+                     ControllerReply, 60.0)
     finally:
         planner.undeclare()
         progress.undeclare()
-    assert len(asked) == 1 and asked[0].object == "cube"
-    assert pose_errors(settled, asked[0].start)[0] < 0.005
-    assert reply.success, reply
-    assert reply.pos_error_m < 0.005 and reply.orientation_error < 0.05
-    assert len(reply.waypoints) == 3
     assert wait_for(lambda: any(e.phase == "done" for e in events), 5.0), events
-    phases = [(e.phase, e.waypoint_index, e.detail) for e in events]
+    return asked, reply, [(e.phase, e.waypoint_index, e.detail) for e in events]
+
+
+# out of reach (the cube ends about 1.8 cm short of it, stuck or timed out) but, unlike
+# BEYOND_REACH, the push leaves the cube inside the workspace, where a planner can start
+OUT_OF_REACH = Pose.of([0.035, 0.0, -0.01], [1, 0, 0, 0])
+
+
+def _through_beyond_reach(req: PlanRequest) -> PlanReply:
+    return PlanReply(True, (req.start, OUT_OF_REACH, req.goal), (0.9, 0.9), 1, 3, 0.0)
+
+
+@pytest.mark.slow
+def test_a_planned_waypoint_that_cannot_be_reached_is_replanned_from_where_the_object_is(stack):
+    """The first path goes through a waypoint beyond the hand's reach; when the controller
+    cannot reach it (stuck or timed out) it asks srv/plan again from the cube's current pose,
+    drives the new path (straight to the goal) and reports the waypoint as re-planned."""
+    _, s, _ = stack
+    settled = _reset(s).pose
+    straight = lambda req: PlanReply(True, (req.start, req.goal), (0.9,), 1, 2, 0.0)  # noqa: E731
+    asked, reply, phases = _manipulate_with_scripted_planner(s, [_through_beyond_reach, straight])
+    assert len(asked) == 2 and all(a.object == "cube" for a in asked)
+    assert pose_errors(settled, asked[0].start)[0] < 0.005
+    # re-planned from where the push towards the unreachable waypoint left the cube
+    assert pose_errors(asked[0].start, asked[1].start)[0] > 0.001
+    assert reply.success and reply.pos_error_m < 0.005 and reply.orientation_error < 0.05, reply
+    assert reply.replans == 1 and reply.waypoint_status == ("replanned", "reached")
+    assert len(reply.waypoints) == 3 and reply.waypoints[1] == OUT_OF_REACH
+    replanning = [p for p in phases if p[0] == "replanning"]
+    assert len(replanning) == 1 and replanning[0][1] == 1 and replanning[0][2] in ("stuck", "timeout"), phases
+    assert phases[-1] == ("done", 2, "reached"), phases
+
+
+@pytest.mark.slow
+def test_without_a_new_path_the_unreached_waypoint_is_passed_on_the_way_to_the_goal(stack):
+    """The re-plan finds nothing: the controller passes the waypoint and drives on to the goal."""
+    _, s, _ = stack
+    _reset(s)
+    nothing = lambda req: PlanReply(False, (), (), 500, 1, 1.0)  # noqa: E731
+    asked, reply, phases = _manipulate_with_scripted_planner(s, [_through_beyond_reach, nothing])
+    assert len(asked) == 2
+    assert reply.success, reply
+    assert reply.replans == 0 and reply.waypoint_status == ("passed", "reached")
+    assert len(reply.waypoints) == 3
     passed = [p for p in phases if p[0] == "passed"]
     assert len(passed) == 1 and passed[0][1] == 1 and passed[0][2] in ("stuck", "timeout"), phases
     assert phases[-1] == ("done", 2, "reached"), phases

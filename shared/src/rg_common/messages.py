@@ -364,7 +364,8 @@ class ProgressEvent(Message, frozen=True):
     stamp_s: Stamp
     phase: str
     """"start", "waypoint" (reached), "passed" (not reached, given up on the way to the goal;
-    ``detail`` says why), "done"."""
+    ``detail`` says why), "replanning" (not reached: a new path is asked for from the current
+    pose), "done"."""
     waypoint_index: Count
     waypoint_count: Count
     pos_error_m: NonNegative

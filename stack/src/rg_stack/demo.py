@@ -118,8 +118,9 @@ def _print_progress(sample: zenoh.Sample) -> None:
         e = codec.decode(ProgressEvent, sample.payload.to_bytes())
     except MessageError:
         return
-    if e.phase in ("waypoint", "passed"):
-        what = "reached" if e.phase == "waypoint" else f"passed ({e.detail}: not reached, going on)"
+    if e.phase in ("waypoint", "passed", "replanning"):
+        what = {"waypoint": "reached", "passed": f"passed ({e.detail}: not reached, going on)",
+                "replanning": f"not reached ({e.detail}): re-planning from here"}[e.phase]
         print(f"demo: waypoint {e.waypoint_index}/{e.waypoint_count} {what} after {e.steps} steps, "
               f"{1000 * e.pos_error_m:.1f} mm / {e.orientation_error:.3f} from it", flush=True)
 

@@ -31,6 +31,7 @@ import math
 import threading
 import time
 from dataclasses import dataclass, replace
+from typing import ClassVar
 
 import numpy as np
 import zenoh
@@ -88,6 +89,9 @@ class ServiceConfig:
     straight_without_plan: bool = True
     """When the planner finds no path: drive straight to the goal (as ``rg eval`` does), or
     answer ``no plan found`` without moving."""
+    max_replans: int = 2
+    """With the planner: when a waypoint is not reached (stuck, timed out, a slip), ask
+    ``srv/plan`` again from the current pose, at most this many times per request (0: never)."""
     check_feasibility: bool = True
     """Refuse a goal the open hand could not hold there (``rg_common.feasibility``) with
     ``reply_err`` ``infeasible_pose``."""
@@ -108,6 +112,9 @@ def add_args(p: argparse.ArgumentParser) -> None:
                    default=ServiceConfig.straight_without_plan,
                    help="when the planner finds no path, drive straight to the goal; --no-straight-without-plan "
                         "answers 'no plan found' without moving (default: straight)")
+    p.add_argument("--max-replans", type=int, default=ServiceConfig.max_replans,
+                   help="with the planner: re-plan from the current pose when a waypoint is not reached, at most "
+                        "this many times per request (default: %(default)s; 0: never)")
     p.add_argument("--feasibility-check", action=argparse.BooleanOptionalAction, default=ServiceConfig.check_feasibility,
                    help="refuse goals the hand could not hold (reply_err infeasible_pose; default: on)")
     p.add_argument("--plan-timeout-s", type=float, default=ServiceConfig.plan_timeout_s,
@@ -118,7 +125,20 @@ def service_config_from_args(args: argparse.Namespace) -> ServiceConfig:
     return ServiceConfig(deadline_s=args.deadline_s, pose_deadline_s=args.pose_deadline_s,
                          plan_timeout_s=args.plan_timeout_s, max_steps_per_waypoint=args.max_steps_per_waypoint,
                          execution=ExecutionConfig(WaypointFailure(args.on_waypoint_failure)),
-                         straight_without_plan=args.straight_without_plan, check_feasibility=args.feasibility_check)
+                         straight_without_plan=args.straight_without_plan, check_feasibility=args.feasibility_check,
+                         max_replans=args.max_replans)
+
+
+class ControllerReply(ManipulateReply, frozen=True):
+    """The contract's ManipulateReply plus fields a client may ignore (the contract allows
+    additions): ``waypoint_status`` per waypoint after the start in ``waypoints`` (``reached``,
+    ``passed``, ``replanned``: not reached and a new path was planned from where the object
+    was, ``failed``: the episode that ended the request, ``not_driven``), ``replans``: how many
+    new paths were planned."""
+
+    KIND: ClassVar[str] = "ManipulateReply"
+    waypoint_status: tuple[str, ...] = ()
+    replans: int = 0
 
 
 class _Holding(Exception):
@@ -224,7 +244,7 @@ class ControllerApp:
         else:
             waypoints = (req.goal,)
             reported = (start, req.goal)
-        return self._drive(waypoints, reported, deadline, req.object)
+        return self._drive(waypoints, reported, deadline, req.object, replan=req.use_planner)
 
     def _ask_plan(self, obj: str, start: Pose, goal: Pose) -> PlanReply | None:
         assert self.node.session is not None
@@ -262,12 +282,16 @@ class ControllerApp:
                 self.rollers.wait_newer(self.rollers.count, 0.05)
 
     def _drive(self, waypoints: tuple[Pose, ...], reported: tuple[Pose, ...], deadline: float,
-               object_name: str | None = None) -> ManipulateReply:
+               object_name: str | None = None, replan: bool = False) -> ManipulateReply:
         """Drive through ``waypoints`` (the goal last) with the core's executor
         (``core.execution.WaypointRun``, the one the batch evaluation runs), one step per
         control period of the hand's clock (``stamp_s``): a waypoint that cannot be reached
-        (stuck, timed out) is passed on the way to the goal; the goal's episode decides success."""
-        run = WaypointRun(waypoints, self.core, self.cfg.execution, shape=known_shape(object_name))
+        (stuck, timed out) is re-planned from the current pose (``replan``, at most
+        ``max_replans`` times; the hand holds meanwhile) or passed on the way to the goal; the
+        goal's episode decides success."""
+        execution = replace(self.cfg.execution, max_replans=self.cfg.max_replans if replan and object_name else 0)
+        run = WaypointRun(waypoints, self.core, execution, shape=known_shape(object_name))
+        start = reported[0] if reported else waypoints[0]
         n = len(waypoints)
         self._progress("start", 0, n, waypoints[-1], None, 0)
         count = self.rollers.count
@@ -303,6 +327,11 @@ class ControllerApp:
             pose = obj.pose
             # the hand's targets seed an episode only at its start (WaypointRun ignores them later)
             out = run.step(rollers.as_array(), pose, self._initial_targets() if run.state is None else None)
+            if out.needs_plan:
+                self._replan(run, object_name, pose, deadline)
+                n = len(run.waypoints)
+                waypoints = run.waypoints
+                continue
             for end in out.ended:
                 if end.next_index is not None:
                     self._progress("waypoint" if end.termination.success else "passed", end.index + 1, n,
@@ -317,7 +346,34 @@ class ControllerApp:
         if pose is None:
             pose = self.pose.get()[0].pose if self.pose.get() else goal
         e_p, e_q = pose_errors(goal, pose)
-        return ManipulateReply(run.success, reason or last.termination.value, pose, e_p, e_q, run.total_steps, reported)
+        if run.replans:
+            reported = (start,) + run.waypoints
+        return ControllerReply(run.success, reason or last.termination.value, pose, e_p, e_q, run.total_steps, reported,
+                               waypoint_status=tuple(st.value for st in run.waypoint_status()), replans=run.replans)
+
+    def _replan(self, run: WaypointRun, object_name: str | None, pose: Pose, deadline: float) -> None:
+        """A waypoint was not reached: ask ``srv/plan`` from the current pose (the hand holds its
+        targets meanwhile) and hand the new path, or None, to the run."""
+        goal = run.waypoints[-1]
+        failed = run.outcomes[-1]
+        self._progress("replanning", failed.index + 1, len(run.waypoints), run.waypoints[failed.index], pose,
+                       run.total_steps, failed.termination.value)
+        plan = None
+        if object_name and time.monotonic() < deadline and hand.in_workspace(pose.position):
+            plan = self._ask_plan(object_name, pose, goal)
+        if plan is not None and plan.found:
+            path = tuple(plan.waypoints[1:-1]) + (goal,)
+            self.node.log_event("info", f"re-planned from the current pose after {failed.termination.value}: "
+                                        f"{len(path)} waypoints")
+            run.replan(path)
+        else:
+            self.node.log_event("info", f"no new path after {failed.termination.value}: "
+                                        f"{'planner unavailable' if plan is None else 'no plan found'}")
+            run.replan(None)
+            end = run.outcomes[-1]
+            if end.next_index is not None:  # passed, as without re-planning
+                self._progress("passed", end.index + 1, len(run.waypoints), run.waypoints[end.index], pose,
+                               run.total_steps, end.termination.value)
 
     def _initial_targets(self) -> np.ndarray | None:
         """What the joints are servoing to now: the hand's reported targets, else the last full

@@ -70,9 +70,12 @@ class WaypointPolicy:
 
     def __init__(self, waypoints: tuple[Pose, ...], config: ControllerConfig = ControllerConfig(),
                  use_contact_forces: bool = True, execution: ExecutionConfig = ExecutionConfig(),
-                 object_name: str | None = None) -> None:
+                 object_name: str | None = None, planner=None) -> None:
+        """``planner(pose) -> tuple[Pose, ...] | None``: a new path from ``pose`` to the goal
+        (without ``pose``, the goal last) when the run re-plans (``execution.max_replans``)."""
         self.run = WaypointRun(tuple(waypoints), config, execution, shape=object_shape(object_name) if object_name else None)
         self.use_contact_forces = use_contact_forces
+        self.planner = planner
 
     @property
     def termination(self) -> Termination:
@@ -97,5 +100,9 @@ class WaypointPolicy:
 
     def __call__(self, obs) -> np.ndarray | None:
         pose = Pose(tuple(obs.object_pos_m), tuple(obs.object_quat_wxyz))
-        return self.run.step(obs.joint_positions, pose, np.asarray(obs.targets, dtype=float),
-                             contact_lost_flags(obs, self.use_contact_forces)).targets
+        args = (obs.joint_positions, pose, np.asarray(obs.targets, dtype=float), contact_lost_flags(obs, self.use_contact_forces))
+        out = self.run.step(*args)
+        if out.needs_plan:
+            self.run.replan(self.planner(pose) if self.planner is not None else None)
+            out = self.run.step(*args)
+        return out.targets

@@ -47,9 +47,16 @@ class WaypointFailure(str, Enum):
 class ExecutionConfig:
     on_waypoint_failure: WaypointFailure = WaypointFailure.NEXT
     continue_after_drop: bool = False
+    max_replans: int = 0
+    """Closed loop: when a waypoint (the goal included) is not reached (stuck, timed out) or
+    the object slipped (dropped), ask for a new path from the current pose, at most this many
+    times per run (0: never; the caller must be able to plan, see :meth:`WaypointRun.replan`).
+    Without a new path the rules above apply."""
 
     def __post_init__(self) -> None:
         object.__setattr__(self, "on_waypoint_failure", WaypointFailure(self.on_waypoint_failure))
+        if not (isinstance(self.max_replans, int) and self.max_replans >= 0):
+            raise ValueError(f"max_replans must be an int >= 0, got {self.max_replans!r}")
 
 
 def next_waypoint(config: ExecutionConfig, index: int, count: int, termination: Termination) -> int | None:
@@ -73,13 +80,26 @@ def next_waypoint(config: ExecutionConfig, index: int, count: int, termination: 
 
 @dataclass(frozen=True)
 class EpisodeEnd:
-    """One waypoint's episode ended: ``next_index`` is where the run goes on (None: finished)."""
+    """One waypoint's episode ended: ``next_index`` is where the run goes on (None: finished;
+    with ``replan`` the run waits for :meth:`WaypointRun.replan`)."""
 
     index: int
     termination: Termination
     steps: int
     """Control steps commanded in this episode."""
     next_index: int | None
+    replan: bool = False
+
+
+class WaypointStatus(str, Enum):
+    REACHED = "reached"
+    PASSED = "passed"
+    """Given up on (stuck, timed out) on the way to the goal."""
+    REPLANNED = "replanned"
+    """Not reached; a new path was planned from where the object was."""
+    FAILED = "failed"
+    """The episode that ended the run without reaching it."""
+    NOT_DRIVEN = "not_driven"
 
 
 @dataclass(frozen=True)
@@ -94,6 +114,9 @@ class RunStep:
     """The core's diagnostics of the step that made ``targets`` (None when finished)."""
     ended: tuple[EpisodeEnd, ...] = ()
     """Episodes that ended at this observation (before ``targets`` were computed)."""
+    needs_plan: bool = False
+    """The run waits for a new path from this observation's pose: call
+    :meth:`WaypointRun.replan`, then :meth:`WaypointRun.step` again with the same observation."""
 
 
 @dataclass
@@ -121,6 +144,8 @@ class WaypointRun:
     passed_waypoints: int = 0
     termination: Termination = Termination.RUNNING
     outcomes: list[EpisodeEnd] = field(default_factory=list)
+    replans: int = 0
+    awaiting_plan: bool = False
     _episode_steps: int = 0
 
     def __post_init__(self) -> None:
@@ -148,6 +173,8 @@ class WaypointRun:
              contact_lost: np.ndarray | None = None) -> RunStep:
         ended: list[EpisodeEnd] = []
         while self.index is not None:
+            if self.awaiting_plan:
+                return RunStep(None, None, tuple(ended), needs_plan=True)
             if self.state is None:
                 self.state = init_state(initial_targets)
             targets, self.state, info = step(self.config, joints, pose, self.waypoints[self.index], self.state,
@@ -165,16 +192,64 @@ class WaypointRun:
         ``termination`` and no other waypoint is driven."""
         if self.index is None:
             return None
+        if self.awaiting_plan:  # the failed episode is already recorded: it ends the run
+            self.awaiting_plan = False
+            failed = self.outcomes[-1]
+            end = self.outcomes[-1] = EpisodeEnd(failed.index, failed.termination, failed.steps, None)
+            self.termination, self.index = end.termination, None
+            return end
         end = EpisodeEnd(self.index, termination, self._episode_steps, None)
         self.outcomes.append(end)
         self.termination, self.index, self.state, self._episode_steps = termination, None, None, 0
         return end
 
+    def replan(self, path: tuple[Pose, ...] | None) -> None:
+        """Answer a ``needs_plan``: ``path`` (the new waypoints from the current pose, the goal
+        last, without the current pose) replaces the waypoints not yet driven; None (no path
+        found, no planner) goes on by the rules of :func:`next_waypoint`."""
+        if not self.awaiting_plan or self.index is None:
+            raise RuntimeError("the run is not waiting for a plan")
+        self.awaiting_plan = False
+        failed = self.outcomes[-1]
+        if path:
+            self.replans += 1
+            self.waypoints = self.waypoints[:self.index + 1] + tuple(path)
+            self.outcomes[-1] = EpisodeEnd(failed.index, failed.termination, failed.steps, self.index + 1, replan=True)
+            self.index = self.index + 1
+            return
+        nxt = next_waypoint(self.execution, self.index, len(self.waypoints), failed.termination)
+        self.outcomes[-1] = EpisodeEnd(failed.index, failed.termination, failed.steps, nxt)
+        self._go_on(failed.termination, nxt)
+
+    def waypoint_status(self) -> tuple[WaypointStatus, ...]:
+        """Per waypoint (``self.waypoints``, re-planned paths included): how it went."""
+        status = [WaypointStatus.NOT_DRIVEN] * len(self.waypoints)
+        for e in self.outcomes:
+            if e.termination.success:
+                status[e.index] = WaypointStatus.REACHED
+            elif e.replan:
+                status[e.index] = WaypointStatus.REPLANNED
+            elif e.next_index is None:
+                status[e.index] = WaypointStatus.FAILED
+            else:
+                status[e.index] = WaypointStatus.PASSED
+        return tuple(status)
+
     def _end(self, termination: Termination) -> EpisodeEnd:
         assert self.index is not None
+        if not termination.success and self.replans < self.execution.max_replans:
+            end = EpisodeEnd(self.index, termination, self._episode_steps, self.index, replan=True)
+            self.outcomes.append(end)
+            self.awaiting_plan, self.state, self._episode_steps = True, None, 0
+            return end
         nxt = next_waypoint(self.execution, self.index, len(self.waypoints), termination)
         end = EpisodeEnd(self.index, termination, self._episode_steps, nxt)
         self.outcomes.append(end)
+        self._go_on(termination, nxt)
+        return end
+
+    def _go_on(self, termination: Termination, nxt: int | None) -> None:
+        assert self.index is not None
         if termination.success:
             self.reached_waypoints += 1
         if nxt is None:
@@ -182,4 +257,3 @@ class WaypointRun:
         else:
             self.passed_waypoints += nxt - self.index - int(termination.success)
         self.index, self.state, self._episode_steps = nxt, None, 0
-        return end
