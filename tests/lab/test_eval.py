@@ -112,3 +112,34 @@ def test_trials_run_with_another_waypoint_failure_mode_are_not_resumed(tmp_path)
     (tmp_path / "settings.json").write_text(json.dumps(old))
     assert "on_waypoint_failure='stop'" in check_resumable(tmp_path, settings, {})
     assert check_resumable(tmp_path, {**settings, "on_waypoint_failure": "stop"}, {}) is None
+
+
+@pytest.mark.slow
+def test_a_planner_trial_replans_from_where_the_object_is(monkeypatch):
+    """Closed loop in the evaluation: a planned waypoint out of the hand's reach fails, the
+    trial asks the planner (here an always-reachable scorer: every edge it tries is accepted) from
+    the current pose, and the new path's waypoints and the goal are reached."""
+    import argparse
+
+    from rg_common.geometry import Pose, quat_from_axis_angle
+    from rg_planner.core.scorer import ConstantScorer
+    from rg_lab.eval import planning
+    from rg_lab.eval.execution import run_trial, trial_job
+    from rg_lab.eval.protocol import NOMINAL
+    from rg_lab.eval.trials import Trial
+
+    start, goal = Pose.identity(), Pose.of([0.002, 0.0, 0.0], quat_from_axis_angle([0, 0, 1], 0.3))
+    out_of_reach = Pose.of([0.035, 0.0, -0.01], [1, 0, 0, 0])
+    plans = {"c2/cube": [{"found": True, "model": "const", "waypoints": [out_of_reach.to_dict(), goal.to_dict()]}]}
+    monkeypatch.setitem(planning._PLANNER, "scorer", ConstantScorer(1.0))
+    monkeypatch.setitem(planning._PLANNER, "loaded", ("const", False))
+    args = argparse.Namespace(seed=0, steps_per_waypoint=300, on_waypoint_failure="next", randomisation=NOMINAL,
+                              max_replans=1, plan_timeout_s=3.0, balanced_scores=False)
+    row = run_trial(trial_job(Trial("cube", 0, 0, "c2"), {"cube": [(start, goal)]}, plans, args))
+    status = row["waypoint_status"]
+    assert row["replans"] == 1 and status[0] == "replanned" and set(status[1:]) == {"reached"}, row
+    assert row["success"] and row["termination"] == "reached"
+    # open loop (no re-plans): the same waypoint is passed instead
+    args.max_replans = 0
+    row = run_trial(trial_job(Trial("cube", 0, 0, "c2"), {"cube": [(start, goal)]}, plans, args))
+    assert row["replans"] == 0 and row["waypoint_status"] == ["passed", "reached"], row

@@ -42,7 +42,10 @@ def run_trial(job: dict) -> dict:
         goal = Pose.of(job["goal"]["pos_m"], job["goal"]["quat_wxyz"])
         wps = tuple(Pose.of(w["pos_m"], w["quat_wxyz"]) for w in job["waypoints"])
         cfg = ControllerConfig(**{**job.get("controller", {}), "max_steps": job["steps_per_waypoint"]})
-        run = WaypointPolicy(wps, cfg, execution=ExecutionConfig(job["on_waypoint_failure"]), object_name=job["object"])
+        replan = job.get("replan") if job["condition"] != "c3" else None
+        execution = ExecutionConfig(job["on_waypoint_failure"], max_replans=replan["max_replans"] if replan else 0)
+        planner = _replanner(job["object"], goal, replan, seed=p.seed) if replan and replan["max_replans"] else None
+        run = WaypointPolicy(wps, cfg, execution=execution, object_name=job["object"], planner=planner)
         tracked = TrackedPoseModel.of(randomisation, sim.control_period_s, p.seed)
         policy = FinalErrorPolicy(run, goal, cfg, job["object"], tracked, approach)
         budget = job["steps_per_waypoint"] * len(wps) + 1 + (approach.cap_steps + 1 if approach.enabled else 0)
@@ -59,6 +62,7 @@ def run_trial(job: dict) -> dict:
                 "termination": run.termination.value, "waypoints_reached": run.reached_waypoints,
                 "waypoints_passed": run.passed_waypoints,
                 "episodes": [[i, t.value, n] for i, t, n in run.outcomes],
+                "replans": run.run.replans, "waypoint_status": [st.value for st in run.run.waypoint_status()],
                 "waypoints": len(wps), "success": bool(e_p < 0.005 and e_q < 0.05),
                 "final_pos_error_m": fe_p, "final_orientation_error": fe_q, "approach_steps": policy.approach_steps,
                 "approach_termination": policy.approach_termination,
@@ -67,6 +71,28 @@ def run_trial(job: dict) -> dict:
         row["trajectory"] = {"pos_m": traj.object_pos_m[::2].tolist(), "quat_wxyz": traj.object_quat_wxyz[::2].tolist(),
                              "joints": traj.joint_positions[::2].tolist()}
     return row
+
+
+def _replanner(obj: str, goal: Pose, replan: dict, seed: int):
+    """Closed loop in the batch sim: a new path from the current pose with the condition's
+    model (loaded once per worker process), as the controller service asks ``srv/plan``. The
+    sim does not advance while it plans (the service's hand holds its targets meanwhile)."""
+    from rg_common import hand
+
+    from .planning import _PLANNER, _init_planner
+
+    def planner(pose: Pose):
+        from rg_planner.core import PlannerConfig, plan
+
+        if not hand.in_workspace(pose.position):
+            return None
+        if _PLANNER.get("loaded") != (replan["model"], replan["balanced_scores"]):
+            _init_planner(replan["model"], replan["balanced_scores"])
+            _PLANNER["loaded"] = (replan["model"], replan["balanced_scores"])
+        res = plan(pose, goal, _PLANNER["scorer"], obj, PlannerConfig(timeout_s=replan["timeout_s"]), seed=seed)
+        return tuple(res.waypoints[1:]) if res.found else None
+
+    return planner
 
 
 def trial_job(t: Trial, pairs_by_obj: dict, plans: dict, args: argparse.Namespace, keep_trajectory: bool = False) -> dict:
@@ -83,7 +109,10 @@ def trial_job(t: Trial, pairs_by_obj: dict, plans: dict, args: argparse.Namespac
             "randomisation": randomisation.to_dict(), "final_approach": asdict(approach),
             "perturbation": asdict(trial_perturbation(randomisation, t.object, t.pair, t.repeat, args.seed)),
             "steps_per_waypoint": args.steps_per_waypoint, "on_waypoint_failure": args.on_waypoint_failure,
-            "controller": dict(getattr(args, "controller_overrides", None) or {}), "keep_trajectory": keep_trajectory}
+            "controller": dict(getattr(args, "controller_overrides", None) or {}), "keep_trajectory": keep_trajectory,
+            "replan": None if t.condition == "c3" else {
+                "max_replans": int(getattr(args, "max_replans", 0)), "model": p.get("model"),
+                "balanced_scores": bool(getattr(args, "balanced_scores", False)), "timeout_s": float(getattr(args, "plan_timeout_s", 30.0))}}
 
 
 def map_trials(jobs: list[dict], processes: int):

@@ -95,7 +95,9 @@ def main(argv: list[str] | None = None) -> int:
     args = argparse.Namespace(seed=settings["seed"], steps_per_waypoint=settings["steps_per_waypoint"],
                               on_waypoint_failure=settings.get("on_waypoint_failure", "next"),
                               randomisation=Randomisation.from_dict(settings["randomisation"]) if "randomisation" in settings else NOMINAL,
-                              final_approach=FinalApproach(**settings.get("final_approach", {"enabled": False})))
+                              final_approach=FinalApproach(**settings.get("final_approach", {"enabled": False})),
+                              max_replans=settings.get("max_replans", 0), plan_timeout_s=settings.get("plan_timeout_s", 30.0),
+                              balanced_scores=settings.get("balanced_scores", False))
     rows = []
     for obj in [o for o in a.objects.split(",") if o]:
         job = trial_job(Trial(obj, a.pair, 0, a.condition), pairs, plans, args, keep_trajectory=True)

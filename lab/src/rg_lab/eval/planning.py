@@ -37,7 +37,7 @@ def check_resumable(out: Path, settings: dict, plans: dict) -> str | None:
     if path.exists():
         old = json.loads(path.read_text())
         for k in ("pairs", "repeats", "steps_per_waypoint", "seed", "quick", "randomisation", "final_approach",
-                  "controller_overrides"):
+                  "controller_overrides", "max_replans"):
             if k in settings and old.get(k) != settings[k]:
                 return f"{path} was made with {k}={old[k]!r}, this run has {settings[k]!r}"
         # folders from before the option existed stopped at the first unreached waypoint
