@@ -72,7 +72,7 @@ def markdown(summary: dict[str, dict], settings: dict, rows: list[dict]) -> str:
     lines = ["# Controller alone (condition 3): feasible random start/goal pairs", "",
              f"Settings: `{json.dumps(settings)}`", "",
              "Success at (5 mm, eq. 5 < 0.05) on the true pose when the controller's run ends; final errors after it "
-             "went on until no progress (protocol: `rg_lab.eval.protocol`).", "",
+             "ends by itself: a run the budget cut short goes on until no progress (protocol: `rg_lab.eval.protocol`, docs/evaluation_protocol.md).", "",
              "| object | episodes | success | median final e_p (mm) | median final e_q (eq. 5) | median steps (successes) | terminations |",
              "|---|---|---|---|---|---|---|"]
     for obj, s in summary.items():
