@@ -16,6 +16,9 @@ from .trials import Trial, trial_perturbation
 
 # ------------------------------------------------------------------ execution (worker processes)
 _SIM: dict = {}
+REPLAN_PATH_ALLOWANCE = 10
+"""Waypoints a re-planned path may add, for the episode's step budget (the run itself ends on
+its own rules; this only sizes the batch episode)."""
 
 
 def run_trial(job: dict) -> dict:
@@ -48,7 +51,9 @@ def run_trial(job: dict) -> dict:
         run = WaypointPolicy(wps, cfg, execution=execution, object_name=job["object"], planner=planner)
         tracked = TrackedPoseModel.of(randomisation, sim.control_period_s, p.seed)
         policy = FinalErrorPolicy(run, goal, cfg, job["object"], tracked, approach)
-        budget = job["steps_per_waypoint"] * len(wps) + 1 + (approach.cap_steps + 1 if approach.enabled else 0)
+        # every re-plan may add a path of up to REPLAN_PATH_ALLOWANCE waypoints to drive
+        replan_steps = execution.max_replans * REPLAN_PATH_ALLOWANCE * job["steps_per_waypoint"]
+        budget = job["steps_per_waypoint"] * len(wps) + 1 + replan_steps + (approach.cap_steps + 1 if approach.enabled else 0)
         grasp = GraspConfig(pivot_noise_rad=randomisation.pivot_noise_rad)
         traj = run_episode(sim, EpisodeSpec(job["object"], start, seed=p.seed, steps=budget), policy, grasp)
     finally:
@@ -63,7 +68,7 @@ def run_trial(job: dict) -> dict:
                 "waypoints_passed": run.passed_waypoints,
                 "episodes": [[i, t.value, n] for i, t, n in run.outcomes],
                 "replans": run.run.replans, "waypoint_status": [st.value for st in run.run.waypoint_status()],
-                "waypoints": len(wps), "success": bool(e_p < 0.005 and e_q < 0.05),
+                "waypoints": len(run.run.waypoints), "planned_waypoints": len(wps), "success": bool(e_p < 0.005 and e_q < 0.05),
                 "final_pos_error_m": fe_p, "final_orientation_error": fe_q, "approach_steps": policy.approach_steps,
                 "approach_termination": policy.approach_termination,
                 "final": final.to_dict()})
