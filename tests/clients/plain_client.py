@@ -41,6 +41,8 @@ VALID = {
                        "channel_target_min": [0.0] * 8, "channel_target_max": [0.0] * 8, "position": [0.0] * 12,
                        "velocity": [0.0] * 12, "hw_error": [0] * 4, "teensy_rx_errors": 0},
     "StatusRequest": {},
+    "CancelRequest": {},
+    "CancelReply": {"cancelled": False},
     "SwapRequest": {"to": "sim"},
     "SwapReply": {"ok": True, "backend": "sim"},
     "CameraImage": {"stamp_s": 1.0, "frame": 0, "width": 2, "height": 2, "fx": 1.0, "fy": 1.0, "cx": 1.0, "cy": 1.0,

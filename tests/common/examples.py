@@ -98,6 +98,8 @@ EXAMPLES: dict[str, tuple[m.Message, dict]] = {
          "hw_error": [0, 32, 0, 0], "teensy_rx_errors": 3},
     ),
     "StatusRequest": (m.StatusRequest(), {"schema": 1}),
+    "CancelRequest": (m.CancelRequest("operator"), {"schema": 1, "reason": "operator"}),
+    "CancelReply": (m.CancelReply(True, "manipulation cancelled"), {"schema": 1, "cancelled": True, "detail": "manipulation cancelled"}),
     "SwapRequest": (m.SwapRequest("emulated", 30.0), {"schema": 1, "to": "emulated", "timeout_s": 30.0}),
     "SwapReply": (
         m.SwapReply(True, "emulated", "", ("sim",), ("hand_emulator", "hand_io"), (("controller", 12), ("planner", 13))),

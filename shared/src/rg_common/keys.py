@@ -48,6 +48,11 @@ def srv_manipulate(hand: str = DEFAULT_HAND) -> str:
     return f"{root(hand)}/srv/manipulate"
 
 
+def srv_manipulate_cancel(hand: str = DEFAULT_HAND) -> str:
+    """``CancelRequest`` -> ``CancelReply``: end the running manipulation, hold (controller)."""
+    return f"{root(hand)}/srv/manipulate/cancel"
+
+
 def srv_sim_reset(hand: str = DEFAULT_HAND) -> str:
     return f"{root(hand)}/srv/sim/reset"
 
@@ -133,8 +138,9 @@ def table(hand: str = DEFAULT_HAND) -> list[tuple[str, str]]:
         (state_imu(hand), "put 100 Hz: ImuSample (gyro, orientation), IMU bridge or sim -> tracker"),
         (srv_plan(hand), "queryable: PlanRequest -> PlanReply (planner)"),
         (srv_manipulate(hand), "queryable: ManipulateRequest -> ManipulateReply (controller)"),
+        (srv_manipulate_cancel(hand), "queryable: CancelRequest -> CancelReply (controller: end the running manipulation, hold)"),
         (srv_sim_reset(hand), "queryable: ResetRequest -> ResetReply (sim, hand emulator)"),
-        (cmd_stop(hand), "put: StopCommand, e-stop (stop: every motor holds, motion refused) / resume (hand_io)"),
+        (cmd_stop(hand), "put: StopCommand, e-stop (stop: every motor holds, motion refused) / resume (hand_io, sim, emulator, controller)"),
         (srv_emulator_faults(hand), "queryable: FaultRequest -> EmulatorStatus (hand emulator fault injection)"),
         (srv_emulator_status(hand), "queryable: -> EmulatorStatus (hand emulator counters)"),
         (srv_stack_swap(hand), "queryable: SwapRequest -> SwapReply (a running rg up changes the hand backend)"),

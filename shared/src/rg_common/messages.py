@@ -41,7 +41,7 @@ __all__ = [
     "PLAN_MAX_ITERATIONS_MAX", "TIMEOUT_MAX_S", "POINT_ABS_MAX_M", "Message", "pose_from_wire",
     "RollerState", "JointCommand", "ObjectPose", "PlanRequest", "PlanReply", "ManipulateRequest", "ManipulateReply",
     "ResetRequest", "ResetReply", "ErrorReply", "ProgressEvent", "PlanEvent", "LogEvent", "StopCommand",
-    "FaultRequest", "EmulatorStatus", "StatusRequest", "SwapRequest", "SwapReply", "ALL_MESSAGES",
+    "FaultRequest", "EmulatorStatus", "StatusRequest", "SwapRequest", "SwapReply", "CancelRequest", "CancelReply", "ALL_MESSAGES",
     "PoseQuality", "CameraImage", "ImuSample", "TagDetections", "IMAGE_MAX_BYTES", "IMAGE_MAX_SIDE_PX", "GYRO_MAX_RAD_S",
 ]
 
@@ -253,6 +253,21 @@ class ManipulateReply(Message, frozen=True):
     orientation_error: Annotated[float, Range(0.0, 1.0 + 1e-9)]
     steps: Count
     waypoints: tuple[Pose, ...] = ()
+
+
+class CancelRequest(Message, frozen=True):
+    """``srv/manipulate/cancel``: end the running manipulation within one control period; the
+    hand holds where it is (no further joint command)."""
+
+    KIND: ClassVar[str] = "CancelRequest"
+    reason: str = ""
+
+
+class CancelReply(Message, frozen=True):
+    KIND: ClassVar[str] = "CancelReply"
+    cancelled: bool
+    """True when a manipulation was running (it then answers with reason ``cancelled``)."""
+    detail: str = ""
 
 
 class ResetRequest(Message, frozen=True):
@@ -483,6 +498,6 @@ class SwapReply(Message, frozen=True):
 ALL_MESSAGES: tuple[type[Message], ...] = (
     RollerState, JointCommand, ObjectPose, PlanRequest, PlanReply, ManipulateRequest, ManipulateReply,
     ResetRequest, ResetReply, ErrorReply, ProgressEvent, PlanEvent, LogEvent, StopCommand, FaultRequest,
-    EmulatorStatus, StatusRequest, SwapRequest, SwapReply,
+    EmulatorStatus, StatusRequest, SwapRequest, SwapReply, CancelRequest, CancelReply,
     CameraImage, ImuSample, TagDetections,
 )

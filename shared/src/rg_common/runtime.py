@@ -24,7 +24,7 @@ from typing import TypeVar
 
 import zenoh
 
-from . import codec, keys
+from . import codec, keys, trust
 from .errors import MessageError
 from .latest import Latest
 from .messages import ErrorReply, LogEvent, Message
@@ -71,20 +71,35 @@ class _RateLimitedWarning:
 
 
 class TypedPublisher:
-    """A Zenoh publisher that encodes typed messages."""
+    """A Zenoh publisher that encodes typed messages (tagged with the stack key when the node
+    has one: :mod:`rg_common.trust`)."""
 
-    def __init__(self, pub: zenoh.Publisher):
+    def __init__(self, pub: zenoh.Publisher, key_expr: str = "", service: str = "", stack_key: bytes | None = None):
         self._pub = pub
+        self._key_expr = key_expr
+        self._service = service
+        self._stack_key = stack_key
 
     def put(self, msg: Message) -> None:
-        self._pub.put(codec.encode(msg), encoding=codec.MSGPACK_ENCODING)
+        data = codec.encode(msg)
+        if self._stack_key is None:
+            self._pub.put(data, encoding=codec.MSGPACK_ENCODING)
+        else:
+            self._pub.put(data, encoding=codec.MSGPACK_ENCODING,
+                          attachment=trust.sign(self._stack_key, self._service, self._key_expr, data))
 
 
 class ServiceNode:
     """One service's Zenoh presence; use as a context manager."""
 
-    def __init__(self, service: str, hand: str, config: zenoh.Config, announce_on_enter: bool = True):
+    def __init__(self, service: str, hand: str, config: zenoh.Config, announce_on_enter: bool = True,
+                 stack_key: bytes | None | bool = True):
         self.service = service
+        self.stack_key: bytes | None = trust.load_key() if stack_key is True else (stack_key or None)
+        """Tags every put and checks ``subscribe(..., trusted=...)`` (``rg_common.trust``);
+        default: ``$RG_STACK_KEY`` / ``$RG_STACK_KEY_FILE``, None when unset."""
+        self.untrusted = 0
+        """Samples dropped because their tag was missing, wrong, or named an untrusted service."""
         self.announce_on_enter = announce_on_enter
         self.hand = hand
         self.config = config
@@ -165,22 +180,36 @@ class ServiceNode:
 
     def publisher(self, key: str, express: bool = False) -> TypedPublisher:
         assert self.session is not None
-        return TypedPublisher(self._keep(self.session.declare_publisher(key, express=express)))
+        return TypedPublisher(self._keep(self.session.declare_publisher(key, express=express)), key, self.service,
+                              self.stack_key)
 
-    def subscribe(self, key: str, cls: type[M], on_message: Callable[[M, str], None]) -> None:
+    def subscribe(self, key: str, cls: type[M], on_message: Callable[[M, str], None],
+                  trusted: frozenset[str] | None = None) -> None:
         """Decode each sample as ``cls`` and hand it to ``on_message(msg, key)``.
 
         A payload that fails to decode is counted and logged (rate-limited), never raised
-        into Zenoh's receive thread. ``on_message`` must be quick.
+        into Zenoh's receive thread. ``on_message`` must be quick. ``trusted``: when the node
+        has a stack key, only samples tagged by one of these services are accepted (others
+        are counted in ``untrusted`` and logged, rate-limited); without a key all are.
         """
         assert self.session is not None
+        check = self.stack_key if trusted is not None else None
 
         def cb(sample: zenoh.Sample) -> None:
             k = str(sample.key_expr)
             if sample.kind != zenoh.SampleKind.PUT:
                 return
+            payload = sample.payload.to_bytes()
+            if check is not None:
+                att = sample.attachment
+                who = trust.verify(check, att.to_bytes() if att is not None else None, k, payload)
+                if who is None or who not in trusted:
+                    self.untrusted += 1
+                    self._warn(k + "#trust", f"ignored a {cls.KIND} " + (f"from untrusted service {who!r}" if who else
+                                                                         "without a valid stack-key tag"))
+                    return
             try:
-                msg = codec.decode(cls, sample.payload.to_bytes())
+                msg = codec.decode(cls, payload)
             except MessageError as e:
                 self.decode_errors += 1
                 self._warn(k, f"rejected {cls.KIND}: {e}")
@@ -192,10 +221,11 @@ class ServiceNode:
 
         self._keep(self.session.declare_subscriber(key, cb))
 
-    def subscribe_latest(self, key: str, cls: type[M], latest: Latest[M] | None = None) -> Latest[M]:
-        """Keep only the newest valid message of ``key``."""
+    def subscribe_latest(self, key: str, cls: type[M], latest: Latest[M] | None = None,
+                         trusted: frozenset[str] | None = None) -> Latest[M]:
+        """Keep only the newest valid message of ``key`` (``trusted``: see :meth:`subscribe`)."""
         holder: Latest[M] = latest if latest is not None else Latest()
-        self.subscribe(key, cls, lambda msg, _k: holder.put(msg))
+        self.subscribe(key, cls, lambda msg, _k: holder.put(msg), trusted)
         return holder
 
     def serve(self, key: str, request_cls: type[M], handler: Callable[[M], Message], workers: int = 1) -> None:
@@ -327,6 +357,9 @@ def run_service(service: str, args: argparse.Namespace, body: Callable[[ServiceN
             node.wait()
     except zenoh.ZError as e:
         log.error("zenoh: %s", e)
+        return 2
+    except trust.StackKeyError as e:
+        log.error("stack key: %s", e)
         return 2
     except KeyboardInterrupt:
         pass

@@ -15,6 +15,18 @@
 * A motion in flight when the hand backend changes (``rg swap``, a backend restarting) ends at
   once with reason ``backend_changed`` (the new hand's object pose would otherwise read as a
   jump, i.e. a false drop); ask again once the new backend is alive.
+* ``srv/manipulate/cancel`` ends the running manipulation at the next hand state sample
+  (within one control period): no joint command after it, so the hand holds where it is; the
+  manipulation answers ``success: false, reason: cancelled``.
+* ``cmd/stop`` (e-stop, ``StopCommand``): ``stop`` ends the running manipulation the same way
+  (reason ``estop``) and refuses new ones (``reply_err`` code ``estopped``) until ``resume``.
+* Trusted pose only: with a stack key (``rg_common.trust``; ``rg up`` makes one per run) a
+  ``state/object_pose`` sample counts only when it is tagged by the tracker or a hand backend
+  (``POSE_SOURCES``) and is not older than the newest accepted one by more than
+  ``REPLAY_SLACK_S`` (a replayed old pose); anything else is ignored and counted.
+* Success only on a pose measured after the last joint command: when the core reports the goal
+  reached on a pose stamped before the last command, the controller waits for a newer pose
+  and judges that one (reason ``unconfirmed`` when there is none or it is off the goal).
 * Progress events on ``event/controller/progress``.
 * The core steps once per control period of the hand's own clock (``stamp_s`` of
   ``state/rollers``), so it keeps in step with a sim running faster than real time.
@@ -45,17 +57,21 @@ from rg_common.messages import (
     ErrorReply,
     JointCommand,
     ManipulateReply,
+    CancelReply,
+    CancelRequest,
     ManipulateRequest,
     ObjectPose,
     PlanReply,
     PlanRequest,
     ProgressEvent,
     RollerState,
+    StopCommand,
 )
 from rg_common.runtime import ServiceNode
 
 from .core import ControllerConfig, Termination
 from .core.execution import ExecutionConfig, WaypointFailure, WaypointRun
+from .core.termination import is_reached
 
 
 def known_shape(name: str | None) -> BoxShape | None:
@@ -72,6 +88,12 @@ START_TIMEOUT_S = 2.0
 """How long a request waits for the first fresh state and pose."""
 STAMP_SLACK_S = 1e-3
 """A state sample counts as the next control period when its stamp is at most this early."""
+POSE_SOURCES = frozenset({"tracker", "sim", "hand_emulator"})
+"""Services whose ``state/object_pose`` the controller trusts (checked with a stack key)."""
+REPLAY_SLACK_S = 0.5
+"""A tagged pose older than the newest accepted one by more than this is a replay: ignored."""
+CANCEL_WAIT_S = 1.0
+"""How long a cancel request waits for the manipulation to acknowledge that it ended."""
 
 
 @dataclass(frozen=True)
@@ -127,7 +149,12 @@ class ControllerApp:
         h = node.hand
         self.rollers: Latest[RollerState] = node.subscribe_latest(keys.state_rollers(h), RollerState)
         node.clock = lambda: hand_time(self.rollers)  # the stack's one clock (rg_common.clock)
-        self.pose: Latest[ObjectPose] = node.subscribe_latest(keys.state_object_pose(h), ObjectPose)
+        self.pose: Latest[ObjectPose] = Latest()
+        self._newest_pose_stamp = -math.inf
+        self.replayed_poses = 0
+        node.subscribe(keys.state_object_pose(h), ObjectPose, self._on_pose, trusted=POSE_SOURCES)
+        if node.stack_key is None:
+            log.warning("no stack key ($RG_STACK_KEY / $RG_STACK_KEY_FILE): state/object_pose is accepted from anyone")
         self.last_full_command: Latest[JointCommand] = Latest()
         node.subscribe(keys.cmd_joints(h), JointCommand, self._on_command)
         self.cmd_pub = node.publisher(keys.cmd_joints(h))
@@ -139,17 +166,58 @@ class ControllerApp:
         node.watch_liveliness(keys.alive_all(h), self._on_alive)
         self.commands_sent = 0
         self.holding_reason = ""
+        self._running = threading.Event()
+        self._cancel = threading.Event()
+        self._cancel_reason = ""
+        self._estop: StopCommand | None = None
+        node.subscribe(keys.cmd_stop(h), StopCommand, self._on_stop)
         node.serve(keys.srv_manipulate(h), ManipulateRequest, self.manipulate)
+        node.serve(keys.srv_manipulate_cancel(h), CancelRequest, self.cancel)
 
     # ------------------------------------------------------------------ inputs
     def _on_command(self, msg: JointCommand, _key: str) -> None:
         if len(msg.names) == hand.N_JOINTS:
             self.last_full_command.put(msg)
 
+    def _on_pose(self, msg: ObjectPose, _key: str) -> None:
+        if self.node.stack_key is not None:
+            if msg.stamp_s < self._newest_pose_stamp - REPLAY_SLACK_S:
+                self.replayed_poses += 1
+                return
+            self._newest_pose_stamp = max(self._newest_pose_stamp, msg.stamp_s)
+        self.pose.put(msg)
+
+    def _on_stop(self, msg: StopCommand, _key: str) -> None:
+        if msg.action == "stop":
+            self._estop = msg
+            if self._running.is_set():
+                self._cancel_reason = "estop"
+                self._cancel.set()
+        else:
+            self._estop = None
+        self.node.log_event("warning" if msg.action == "stop" else "info",
+                            f"e-stop: {msg.action}" + (f" ({msg.reason})" if msg.reason else ""))
+
+    def cancel(self, req: CancelRequest) -> CancelReply:
+        """``srv/manipulate/cancel``: end the running manipulation; answers once it has ended."""
+        if not self._running.is_set():
+            return CancelReply(False, "no manipulation running")
+        t0 = time.monotonic()
+        self._cancel_reason = "cancelled"
+        self._cancel.set()
+        deadline = t0 + CANCEL_WAIT_S
+        while self._running.is_set() and time.monotonic() < deadline:
+            time.sleep(0.001)
+        if self._running.is_set():
+            return CancelReply(True, f"cancel requested; the manipulation had not ended after {CANCEL_WAIT_S} s")
+        self.node.log_event("info", "manipulation cancelled" + (f" ({req.reason})" if req.reason else ""))
+        return CancelReply(True, f"manipulation ended {1e3 * (time.monotonic() - t0):.1f} ms after the request")
+
     def _on_alive(self, token: str, alive: bool) -> None:
         name = keys.service_of_alive_key(token)
         if name not in HAND_BACKENDS:
             return
+        self._newest_pose_stamp = -math.inf  # a new backend has its own clock anchor
         with self._backend_lock:
             if alive:
                 self._backends.add(name)
@@ -189,6 +257,18 @@ class ControllerApp:
         if not hand.in_workspace(req.goal.position):
             raise MessageError(f"goal position {list(req.goal.pos_m)} outside the workspace "
                                f"±{hand.WORKSPACE_HALF_EXTENT_M} m", "out_of_workspace")
+        if self._estop is not None:
+            raise MessageError("e-stop engaged" + (f" ({self._estop.reason})" if self._estop.reason else "")
+                               + f": publish StopCommand resume on {keys.cmd_stop(self.node.hand)} first", "estopped")
+        self._cancel.clear()
+        self._running.set()
+        try:
+            return self._manipulate(req)
+        finally:
+            self._running.clear()
+            self._cancel.clear()
+
+    def _manipulate(self, req: ManipulateRequest) -> ManipulateReply:
         deadline = time.monotonic() + req.timeout_s
         # only samples published after the request arrived count: a pose from before a reset
         # (still younger than the deadline) would otherwise look like a jump, i.e. a drop
@@ -265,10 +345,16 @@ class ControllerApp:
         count = self.rollers.count
         period = self.core.control_period_s
         last_stamp = -math.inf
+        last_cmd_stamp = -math.inf
         pose: Pose | None = None
+        pose_stamp = -math.inf
         changes0 = self.backend_changes
         reason = ""
         while not run.done:
+            if self._cancel.is_set():
+                reason = self._cancel_reason or "cancelled"
+                run.abort(Termination.TIMEOUT)
+                break
             if self.node.stopping or time.monotonic() > deadline:
                 run.abort(Termination.TIMEOUT)
                 break
@@ -279,8 +365,9 @@ class ControllerApp:
                 self.node.log_event("warning", "hand backend changed during the motion: stopped; ask again")
                 run.abort(Termination.TIMEOUT)
                 break
-            if not self.rollers.wait_newer(count, self.cfg.deadline_s):
-                self._hold(f"no hand state for {self.cfg.deadline_s} s")
+            if not self._wait_state(count, period):
+                if not self._cancel.is_set():
+                    self._hold(f"no hand state for {self.cfg.deadline_s} s")
                 continue
             count = self.rollers.count
             try:
@@ -292,24 +379,55 @@ class ControllerApp:
             if rollers.stamp_s - last_stamp < period - STAMP_SLACK_S:
                 continue  # the hand publishes faster than the control rate
             last_stamp = rollers.stamp_s
-            pose = obj.pose
+            pose, pose_stamp = obj.pose, obj.stamp_s
             # the hand's targets seed an episode only at its start (WaypointRun ignores them later)
             out = run.step(rollers.as_array(), pose, self._initial_targets() if run.state is None else None)
             for end in out.ended:
                 if end.next_index is not None:
                     self._progress("waypoint" if end.termination.success else "passed", end.index + 1, n,
                                    waypoints[end.index], pose, run.total_steps, end.termination.value)
-            if out.targets is not None and not out.info.hold:
-                self.cmd_pub.put(JointCommand.full(hand_time(self.rollers), out.targets))
+            if out.targets is not None and not out.info.hold and not self._cancel.is_set():
+                last_cmd_stamp = hand_time(self.rollers)
+                self.cmd_pub.put(JointCommand.full(last_cmd_stamp, out.targets))
                 self.commands_sent += 1
         last = run.outcomes[-1]
+        success = run.success
+        if success and pose_stamp <= last_cmd_stamp:
+            confirmed = self._pose_after(last_cmd_stamp)
+            if confirmed is None or not is_reached(self.core, *pose_errors(waypoints[-1], confirmed.pose)):
+                success, reason = False, "unconfirmed"
+            pose = confirmed.pose if confirmed is not None else pose
         # the last episode's event: the goal reached ("reached"), or why the motion ended there
         self._progress("done", last.index + 1, n, waypoints[last.index], pose, run.total_steps, last.termination.value)
         goal = waypoints[-1]
         if pose is None:
             pose = self.pose.get()[0].pose if self.pose.get() else goal
         e_p, e_q = pose_errors(goal, pose)
-        return ManipulateReply(run.success, reason or last.termination.value, pose, e_p, e_q, run.total_steps, reported)
+        return ManipulateReply(success, reason or last.termination.value, pose, e_p, e_q, run.total_steps, reported)
+
+    def _wait_state(self, count: int, slice_s: float) -> bool:
+        """Wait for a state sample newer than ``count`` (up to the deadline), in slices of one
+        control period so that a cancel is seen at once."""
+        end = time.monotonic() + self.cfg.deadline_s
+        while not self._cancel.is_set():
+            left = end - time.monotonic()
+            if left <= 0:
+                return False
+            if self.rollers.wait_newer(count, min(slice_s, left)):
+                return True
+        return False
+
+    def _pose_after(self, stamp_s: float) -> ObjectPose | None:
+        """The first usable pose measured after ``stamp_s`` (None within the pose deadline)."""
+        end = time.monotonic() + self.cfg.pose_deadline_s
+        while True:
+            got = self.pose.get()
+            if got is not None and got[0].stamp_s > stamp_s and not got[0].stale:
+                return got[0]
+            left = end - time.monotonic()
+            if left <= 0:
+                return None
+            self.pose.wait_newer(self.pose.count, left)
 
     def _initial_targets(self) -> np.ndarray | None:
         """What the joints are servoing to now: the hand's reported targets, else the last full
