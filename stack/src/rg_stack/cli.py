@@ -15,6 +15,7 @@ from __future__ import annotations
 import argparse
 import logging
 import os
+import pathlib
 import shutil
 import subprocess
 import sys
@@ -23,7 +24,7 @@ import threading
 
 import zenoh
 
-from rg_common import codec, keys
+from rg_common import codec, keys, trust
 from rg_common.errors import MessageError
 from rg_common.messages import ErrorReply, SwapReply, SwapRequest
 from rg_common.runtime import configure_logging, install_stop_signals
@@ -32,8 +33,18 @@ from rg_common.zconfig import DEFAULT_ROUTER_ENDPOINT, make_config
 from rg_lab import cli as lab_cli
 from rg_lab.eval import evaluate
 
-from . import clients, demo, view
-from .launcher import BACKEND_SERVICES, SERVICE_MODULES, TRACKING_MODES, HardwarePorts, Stack, backend_args, plan_stack
+from . import clients, demo, secure, view
+from .launcher import (
+    BACKEND_SERVICES,
+    ROUTER,
+    SERVICE_MODULES,
+    TRACKING_MODES,
+    HardwarePorts,
+    Stack,
+    backend_args,
+    endpoint_taken,
+    plan_stack,
+)
 
 log = logging.getLogger("rg")
 
@@ -42,34 +53,73 @@ def _csv(value: str) -> list[str]:
     return [v.strip() for v in value.split(",") if v.strip()]
 
 
+def secure_args(cert_dir: pathlib.Path, services: list[str]) -> dict[str, list[str]]:
+    """Extra arguments of every process under ``rg up --secure DIR`` (pure)."""
+    extra: dict[str, list[str]] = {ROUTER: ["--config", str(secure.router_config_template())]}
+    for entry in secure.router_entries(cert_dir):
+        extra[ROUTER] += ["--cfg", entry]
+    for name in services:
+        extra[name] = [a for e in secure.tls_client_entries(cert_dir, secure.SERVICE_ROLES[name]) for a in ("--cfg", e)]
+    return extra
+
+
 def cmd_up(args: argparse.Namespace) -> int:
     configure_logging("rg-up", args.log_level)
+    if args.secure is not None:
+        if args.listen != DEFAULT_ROUTER_ENDPOINT and not args.listen.startswith("tls/"):
+            print(f"rg up: --secure listens on TLS only; --listen {args.listen} is not a tls/ endpoint", file=sys.stderr)
+            return 2
+        if args.listen == DEFAULT_ROUTER_ENDPOINT:
+            args.listen = secure.SECURE_ENDPOINT
+        try:
+            secure.check_dir(pathlib.Path(args.secure))
+        except FileNotFoundError as e:
+            print(f"rg up: --secure: {e}", file=sys.stderr)
+            return 2
+    taken = endpoint_taken(args.listen)
+    if taken:
+        print(f"rg up: cannot start the router on {args.listen}: {taken}", file=sys.stderr)
+        return 2
     run_dir = tempfile.mkdtemp(prefix=f"rg-{args.hand}-")
     ports = HardwarePorts(args.dynamixel_port, args.teensy_port, args.hw_config)
     try:
         watch = None if not args.view else ("native" if os.environ.get("DISPLAY") else "web")
+        extra = backend_args(args.backend, run_dir, ports)
         try:
             plan = plan_stack(hand=args.hand, backend=args.backend, only=args.only, record=args.record, endpoint=args.listen,
-                              extra_args=backend_args(args.backend, run_dir, ports), view=watch,
-                              tracking=args.tracking)
+                              extra_args=extra, view=watch, tracking=args.tracking)
+            if args.secure is not None:
+                for name, more in secure_args(pathlib.Path(args.secure), [n for n in plan.names if n != ROUTER]).items():
+                    extra[name] = [*extra.get(name, ()), *more]
+                plan = plan_stack(hand=args.hand, backend=args.backend, only=args.only, record=args.record,
+                                  endpoint=args.listen, extra_args=extra, view=watch, tracking=args.tracking)
         except ValueError as e:
             print(f"rg up: {e}", file=sys.stderr)
             return 2
-        return _run_up(args, plan, lambda b: backend_args(b, run_dir, ports))
+        env = dict(os.environ)
+        if not (env.get(trust.ENV_KEY) or env.get(trust.ENV_KEY_FILE)):
+            # a fresh stack key for this run: the services tag their puts with it (rg_common.trust)
+            key_file = os.path.join(run_dir, "stack.key")
+            trust.write_key_file(key_file, trust.new_key())
+            env[trust.ENV_KEY_FILE] = key_file
+        return _run_up(args, plan, lambda b: backend_args(b, run_dir, ports), env)
     finally:
         shutil.rmtree(run_dir, ignore_errors=True)
 
 
-def _run_up(args: argparse.Namespace, plan, swap_args) -> int:
+def _run_up(args: argparse.Namespace, plan, swap_args, env: dict | None = None) -> int:
     stop = threading.Event()
     install_stop_signals(stop)
     print(f"rg up: hand {args.hand}, backend {args.backend}, router on {args.listen}; starting {', '.join(plan.names)}", flush=True)
-    stack = Stack(plan, echo=lambda s: print(f"rg up: {s}", flush=True))
+    stack = Stack(plan, echo=lambda s: print(f"rg up: {s}", flush=True), env=env)
     stack.stop_event = stop
     stack.swap_backend_args = swap_args
+    if getattr(args, "secure", None) is not None:
+        stack.watcher_cfg = secure.tls_client_entries(pathlib.Path(args.secure), secure.LAUNCHER_ROLE)
     try:
         with stack:
-            stack.serve_swap()
+            if getattr(args, "secure", None) is None:  # rg swap is not offered under --secure (no role may serve it)
+                stack.serve_swap()
             if stack.wait_alive(args.alive_timeout):
                 print("rg up: all services alive; Ctrl-C to stop", flush=True)
             elif not stop.is_set():
@@ -117,6 +167,20 @@ def cmd_hand(args: argparse.Namespace) -> int:
     return subprocess.call(argv)
 
 
+def cmd_certs(args: argparse.Namespace) -> int:
+    if args.days < 1:
+        print("rg certs: --days must be at least 1", file=sys.stderr)
+        return 2
+    try:
+        written = secure.make_certs(pathlib.Path(args.out), days=args.days)
+    except (FileExistsError, OSError) as e:
+        print(f"rg certs: {e}", file=sys.stderr)
+        return 1
+    print(f"rg certs: wrote {len(written)} files to {args.out} (CA, {len(secure.ROLES)} roles: {', '.join(secure.ROLES)}); "
+          f"start the stack with: rg up --secure {args.out}")
+    return 0
+
+
 def cmd_keys(args: argparse.Namespace) -> int:
     width = max(len(k) for k, _ in keys.table(args.hand))
     for key, what in keys.table(args.hand):
@@ -146,7 +210,13 @@ def build_parser() -> argparse.ArgumentParser:
     up.add_argument("--tracking", choices=TRACKING_MODES, default="truth",
                     help="truth: the sim publishes the true object pose; tags-imu: the sim publishes camera images and IMU "
                          "samples instead and the tracker fuses them into state/object_pose (default: %(default)s)")
-    up.add_argument("--listen", default=DEFAULT_ROUTER_ENDPOINT, metavar="ENDPOINT", help="router endpoint (default: %(default)s)")
+    up.add_argument("--listen", default=DEFAULT_ROUTER_ENDPOINT, metavar="ENDPOINT",
+                    help="router endpoint (default: %(default)s; with --secure: tls/localhost:7447); "
+                         "rg up refuses to start when the port is taken")
+    up.add_argument("--secure", default=None, metavar="DIR",
+                    help="mutual TLS + ACL by certificate name with the certificates of 'rg certs --out DIR': the router "
+                         "listens on tls/localhost:7447 only, each service connects with its role's certificate, clients "
+                         "need DIR/client.json5 (rg manipulate --config DIR/client.json5); rg swap is not served")
     up.add_argument("--alive-timeout", type=float, default=60.0, metavar="S", help="seconds to wait for every service's token")
     up.add_argument("--log-level", default="INFO")
     up.set_defaults(func=cmd_up)
@@ -165,6 +235,14 @@ def build_parser() -> argparse.ArgumentParser:
     hd.add_argument("--hw-config", default=None)
     hd.add_argument("--all-bauds", action="store_true")
     hd.set_defaults(func=cmd_hand)
+
+    ce = sub.add_parser("certs", help="make a CA and one certificate per role for rg up --secure",
+                        description="Write DIR/ca.pem (+ ca.key), DIR/<role>.pem + DIR/<role>.key (common name = role) and "
+                                    f"DIR/<role>.json5 (a Zenoh client config) for the roles {', '.join(secure.ROLES)}; the "
+                                    "router's certificate is valid for localhost and 127.0.0.1. Keys are written mode 0600.")
+    ce.add_argument("--out", required=True, metavar="DIR", help="directory to write (must not hold a ca.pem yet)")
+    ce.add_argument("--days", type=int, default=secure.VALID_DAYS, help="validity (default: %(default)s days)")
+    ce.set_defaults(func=cmd_certs)
 
     k = sub.add_parser("keys", help="print the key-expressions of a hand")
     k.add_argument("--hand", default=keys.DEFAULT_HAND)

@@ -1,4 +1,5 @@
-"""Command-line clients of the request/reply services: ``rg manipulate``, ``rg plan``, ``rg reset``."""
+"""Command-line clients of the stack: ``rg manipulate``, ``rg plan``, ``rg reset``, ``rg cancel``
+(``srv/manipulate/cancel``) and ``rg stop`` (the e-stop, ``cmd/stop``)."""
 
 from __future__ import annotations
 
@@ -6,6 +7,7 @@ import argparse
 import json
 import math
 import sys
+import time
 from typing import TypeVar
 
 import numpy as np
@@ -15,6 +17,8 @@ from rg_common import codec, keys
 from rg_common.errors import MessageError
 from rg_common.geometry import Pose, quat_from_rotvec, quat_normalize, quat_to_rotvec
 from rg_common.messages import (
+    CancelReply,
+    CancelRequest,
     ErrorReply,
     ManipulateReply,
     ManipulateRequest,
@@ -23,6 +27,7 @@ from rg_common.messages import (
     PlanRequest,
     ResetReply,
     ResetRequest,
+    StopCommand,
 )
 from rg_common.objects import OBJECT_NAMES
 from rg_common.zconfig import add_zenoh_args, config_from_args
@@ -149,6 +154,36 @@ def cmd_reset(args: argparse.Namespace) -> int:
     return _run(args, keys.srv_sim_reset(args.hand), req, ResetReply, 60.0, lambda r: (_print(r, args.json, human), 0 if r.ok else 1)[1])
 
 
+def cmd_cancel(args: argparse.Namespace) -> int:
+    def human(r: CancelReply) -> None:
+        print(("cancelled: " if r.cancelled else "nothing to cancel: ") + r.detail)
+
+    return _run(args, keys.srv_manipulate_cancel(args.hand), CancelRequest(args.reason), CancelReply, 5.0,
+                lambda r: (_print(r, args.json, human), 0)[1])
+
+
+STOP_REPEAT = 3
+"""``rg stop`` puts its StopCommand this many times (a put is best effort; stop is idempotent)."""
+
+
+def cmd_stop(args: argparse.Namespace) -> int:
+    action = "resume" if args.resume else "stop"
+    key = keys.cmd_stop(args.hand)
+    try:
+        with _open(args) as session:
+            time.sleep(0.1)  # let the session's declarations reach the router before the puts
+            for _ in range(STOP_REPEAT):
+                session.put(key, codec.encode(StopCommand(time.time(), action, args.reason)), encoding=codec.MSGPACK_ENCODING)
+                time.sleep(0.01)
+    except zenoh.ZError as e:
+        print(f"zenoh: {e}", file=sys.stderr)
+        return 2
+    print(f"rg stop: {action} published on {key}" + ("" if args.resume else
+          " (hand_io and the sim hold every motor and refuse motion, the controller ends its manipulation; "
+          "rg stop --resume to go on)"))
+    return 0
+
+
 def _run(args, key, req, reply_cls, timeout_s, show) -> int:
     try:
         with _open(args) as session:
@@ -195,3 +230,17 @@ def register(sub) -> None:
     r.add_argument("--seed", type=int, default=0)
     common(r)
     r.set_defaults(func=cmd_reset)
+
+    c = sub.add_parser("cancel", help="end the running manipulation; the hand holds (srv/manipulate/cancel)")
+    c.add_argument("--reason", default="", help="logged by the controller")
+    common(c)
+    c.set_defaults(func=cmd_cancel)
+
+    st = sub.add_parser("stop", help="e-stop: every motor holds, motion refused until --resume (cmd/stop)",
+                        description="Publish StopCommand on rg/<hand>/cmd/stop: hand_io and the sim hold every joint "
+                                    "and refuse motion commands, the controller ends its manipulation and refuses new "
+                                    "ones, until 'rg stop --resume'.")
+    st.add_argument("--resume", action="store_true", help="lift the e-stop")
+    st.add_argument("--reason", default="operator", help="carried in the StopCommand (default: %(default)s)")
+    common(st)
+    st.set_defaults(func=cmd_stop)

@@ -1,5 +1,9 @@
 """Start the local stack as separate processes, watch their liveliness, stop them cleanly.
 
+Every child starts through ``rg_stack.deathsig`` (``prctl(PR_SET_PDEATHSIG)``), from one
+spawner thread that lives as long as the launcher: when ``rg up`` dies, even by SIGKILL, the
+kernel signals its children (SIGKILL; the recorder gets SIGTERM so that it can finish its file).
+
 Policy: nothing is restarted. When any process exits on its own, the launcher says which one
 and with what code, stops all the others and exits non-zero (like honcho). SIGINT/SIGTERM
 stop every process: the services together first, then the recorder, the router last (each
@@ -8,10 +12,12 @@ group: SIGTERM, then SIGKILL after a grace period).
 
 from __future__ import annotations
 
+import errno
 import logging
 import os
 import queue
 import signal
+import socket
 import subprocess
 import sys
 import threading
@@ -42,6 +48,8 @@ class ProcessSpec:
     """Service name; also the liveliness name ``rg/<hand>/alive/<name>`` (router: none)."""
     argv: tuple[str, ...]
     has_token: bool = True
+    death_signal: int = signal.SIGKILL
+    """Sent by the kernel to the child when the launcher dies (``rg_stack.deathsig``)."""
 
 
 SERVICE_MODULES = {
@@ -157,13 +165,79 @@ def plan_stack(
         if tracking == "tags-imu":
             argv += list(TRACKING_ARGS.get(name, ()))
         argv += list(extra_args.get(name, ()))
-        plan.processes.append(ProcessSpec(name, tuple(argv)))
+        plan.processes.append(ProcessSpec(name, tuple(argv), death_signal=signal.SIGTERM if name == RECORDER else signal.SIGKILL))
     plan.backend = backend
     return plan
 
 
 def service_spec(name: str, hand: str, endpoint: str, extra: Sequence[str] = (), python: str = sys.executable) -> ProcessSpec:
     return ProcessSpec(name, (python, "-m", SERVICE_MODULES[name], "--hand", hand, "--connect", endpoint, *extra))
+
+
+def endpoint_taken(endpoint: str) -> str | None:
+    """Why the router cannot listen on ``endpoint`` (``tcp/HOST:PORT`` or ``tls/HOST:PORT``), or
+    None when it can: a bind with SO_REUSEADDR fails only while another socket listens there."""
+    proto, _, addr = endpoint.partition("/")
+    host, _, port = addr.rpartition(":")
+    if proto not in ("tcp", "tls") or not port.isdigit():
+        return None  # not ours to check (udp, unix sockets...): zenoh reports its own errors
+    host = host.strip("[]") or "0.0.0.0"
+    try:
+        infos = socket.getaddrinfo(host, int(port), type=socket.SOCK_STREAM)
+    except socket.gaierror as e:
+        return f"cannot resolve {host!r}: {e.strerror}"
+    for family, kind, protocol, _, sockaddr in infos:
+        with socket.socket(family, kind, protocol) as sock:
+            sock.setsockopt(socket.SOL_SOCKET, socket.SO_REUSEADDR, 1)
+            try:
+                sock.bind(sockaddr)
+            except OSError as e:
+                if e.errno == errno.EADDRINUSE:
+                    return (f"port {port} on {sockaddr[0]} is already in use (another 'rg up', zenohd or rg-router?); "
+                            f"stop it, or choose another endpoint with --listen")
+                return f"cannot listen on {sockaddr[0]}:{port}: {e.strerror}"
+    return None
+
+
+class _Spawner:
+    """Starts every child from one thread that lives as long as the process: the kernel's
+    parent-death signal fires when the *thread* that forked a child ends, so a child started
+    from a short-lived thread (a swap's worker) would die with that thread."""
+
+    def __init__(self) -> None:
+        self._q: queue.Queue = queue.Queue()
+        threading.Thread(target=self._run, name="rg-up-spawner", daemon=True).start()
+
+    def _run(self) -> None:
+        while True:
+            argv, kw, box, done = self._q.get()
+            try:
+                box.append(subprocess.Popen(argv, **kw))
+            except BaseException as e:  # handed back to the caller
+                box.append(e)
+            done.set()
+
+    def popen(self, spec: ProcessSpec, **kw) -> subprocess.Popen:
+        argv = (sys.executable, "-m", "rg_stack.deathsig", str(int(spec.death_signal)), str(os.getpid()), "--", *spec.argv)
+        box: list = []
+        done = threading.Event()
+        self._q.put((argv, kw, box, done))
+        done.wait()
+        if isinstance(box[0], BaseException):
+            raise box[0]
+        return box[0]
+
+
+_SPAWNER: _Spawner | None = None
+_SPAWNER_LOCK = threading.Lock()
+
+
+def spawner() -> _Spawner:
+    global _SPAWNER
+    with _SPAWNER_LOCK:
+        if _SPAWNER is None:
+            _SPAWNER = _Spawner()
+        return _SPAWNER
 
 
 class Stack:
@@ -183,6 +257,8 @@ class Stack:
         self.procs_lock = threading.RLock()
         self.swap_backend_args: Callable[[str], dict[str, list[str]]] = lambda _b: {}
         """backend -> extra arguments of its processes (set by ``rg up``)."""
+        self.watcher_cfg: list[str] = []
+        """Extra ``KEY:JSON5`` entries of the launcher's own session (``rg up --secure``: its certificate)."""
 
     # ------------------------------------------------------------------ lifecycle
     def __enter__(self) -> "Stack":
@@ -200,7 +276,7 @@ class Stack:
         # own process group: a Ctrl-C in the terminal reaches the launcher only, which then
         # stops the children in order
         with self.procs_lock:
-            self.procs[spec.name] = subprocess.Popen(spec.argv, env=self.env, start_new_session=True)
+            self.procs[spec.name] = spawner().popen(spec, env=self.env, start_new_session=True)
         self.echo(f"started {spec.name} (pid {self.procs[spec.name].pid})")
 
     # ------------------------------------------------------------------ swap
@@ -267,7 +343,7 @@ class Stack:
         while True:
             self._check_exits()
             try:
-                return zenoh.open(make_config(connect=[self.plan.endpoint]))
+                return zenoh.open(make_config(connect=[self.plan.endpoint], extra=self.watcher_cfg))
             except zenoh.ZError:
                 if time.monotonic() > deadline:
                     raise RuntimeError(f"router at {self.plan.endpoint} did not come up") from None

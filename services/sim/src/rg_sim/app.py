@@ -1,6 +1,7 @@
 """Wiring of the sim service: Zenoh keys around a :class:`rg_sim.sim.HandSim`.
 
-Reads ``cmd/joints`` (JointCommand) and answers ``srv/sim/reset`` (ResetRequest ->
+Reads ``cmd/joints`` (JointCommand) and ``cmd/stop`` (StopCommand: ``stop`` holds every joint
+where it is and drops joint commands until ``resume``, as hand_io does) and answers ``srv/sim/reset`` (ResetRequest ->
 ResetReply); publishes ``state/rollers`` (RollerState), the true object pose on
 ``state/sim/object_pose_truth`` and, without a tracker, on ``state/object_pose``.
 
@@ -30,7 +31,8 @@ from rg_common import hand, keys
 from rg_common.errors import MessageError
 from rg_common.geometry import Pose
 from rg_common.camera import load_setup
-from rg_common.messages import CameraImage, ImuSample, JointCommand, ObjectPose, ResetReply, ResetRequest, RollerState
+from rg_common.messages import (CameraImage, ImuSample, JointCommand, ObjectPose, ResetReply, ResetRequest, RollerState,
+                                StopCommand)
 from rg_common.tags import object_tags
 from rg_common.runtime import ServiceNode
 
@@ -93,6 +95,10 @@ class SimService:
         self._commands: collections.deque[JointCommand] = collections.deque(maxlen=COMMAND_QUEUE_MAX)
         self.chunk_steps = max(1, int(round(1.0 / (cfg.state_rate_hz * cfg.timestep_s))))
         self.commands_applied = 0
+        self.commands_refused = 0
+        """Joint commands dropped under e-stop."""
+        self.stopped = False
+        self._stop_pending: collections.deque[StopCommand] = collections.deque(maxlen=16)
         self.resets = 0
         self.last_reset = self.sim.reset(cfg.object_name, Pose.identity(), cfg.seed)
         if not self.last_reset.ok:
@@ -105,7 +111,28 @@ class SimService:
         """Zenoh callback: queue only (applied by the sim thread before its next chunk)."""
         self._commands.append(msg)
 
+    def on_stop(self, msg: StopCommand, _key: str = "") -> None:
+        """Zenoh callback: queue only (applied by the sim thread before its next chunk)."""
+        self._stop_pending.append(msg)
+
+    def _apply_stop(self) -> None:
+        while self._stop_pending:
+            msg = self._stop_pending.popleft()
+            if msg.action == "stop":
+                self._commands.clear()
+                if not self.stopped:  # hold: every joint servos to where it is now
+                    self.sim.set_targets(self.sim.joint_positions())
+                self.stopped = True
+            else:
+                self.stopped = False
+            log.warning("e-stop: %s%s", msg.action, f" ({msg.reason})" if msg.reason else "")
+
     def _apply_commands(self) -> None:
+        self._apply_stop()
+        if self.stopped:
+            self.commands_refused += len(self._commands)
+            self._commands.clear()
+            return
         if not self._commands:
             return
         q = self.sim.targets()
@@ -118,6 +145,8 @@ class SimService:
 
     def on_reset(self, req: ResetRequest) -> ResetReply:
         """Query worker: place, grasp, settle; answers with the settled pose."""
+        if self.stopped:
+            raise MessageError("e-stop engaged: send StopCommand resume on cmd/stop before a reset", "estopped")
         if not hand.in_workspace(req.pose.position, RESET_POSE_MARGIN_M):
             raise MessageError(
                 f"ResetRequest.pose.pos_m {list(req.pose.pos_m)} lies more than {RESET_POSE_MARGIN_M} m outside the workspace "
@@ -239,6 +268,7 @@ def run(node: ServiceNode, cfg: SimServiceConfig) -> None:
     pub_pose = node.publisher(keys.state_object_pose(hand_id)) if cfg.publish_object_pose and not tags_imu else None
     sensors = SensorPublisher(node, svc, cfg) if tags_imu else None
     node.subscribe(keys.cmd_joints(hand_id), JointCommand, svc.on_command)
+    node.subscribe(keys.cmd_stop(hand_id), StopCommand, svc.on_stop)
     node.serve(keys.srv_sim_reset(hand_id), ResetRequest, svc.on_reset)
     log.info("sim: %s, timestep %.4g s, rate factor %s, state at %.0f Hz, object pose %s",
              cfg.object_name, cfg.timestep_s, cfg.rate_factor or "unlimited", cfg.state_rate_hz,
