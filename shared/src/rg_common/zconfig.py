@@ -20,6 +20,10 @@ ENV_CONNECT = "RG_ZENOH_CONNECT"
 """Comma-separated endpoints that replace the default router endpoint (used by compose)."""
 CONNECT_TIMEOUT_MS = 10_000
 """How long a client waits for its router at start before giving up."""
+CONNECT_RETRY = {"period_init_ms": 250, "period_max_ms": 1000, "period_increase_factor": 2}
+"""How often a client retries its router once the link is lost (zenoh's default backs off to
+4 s; measured with tests/deploy/test_faults.py: services back 3.0 s after a router restart with
+the default, 1.9 s with this, the new router's own start included)."""
 MODES = ("peer", "client", "router")
 
 
@@ -67,6 +71,7 @@ def make_config(
         cfg.insert_json5("connect/endpoints", json.dumps(list(connect)))
         if mode == "client":
             cfg.insert_json5("connect/timeout_ms", json.dumps({"client": CONNECT_TIMEOUT_MS}))
+            cfg.insert_json5("connect/retry", json.dumps(CONNECT_RETRY))
     if listen:
         cfg.insert_json5("listen/endpoints", json.dumps(list(listen)))
     for item in extra or ():
