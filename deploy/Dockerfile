@@ -1,16 +1,70 @@
-# One image for every service of the Roller Grasper stack (each container runs one entry point).
-# Build from the repository root: docker build -f deploy/Dockerfile -t roller-grasper .
-FROM python:3.11-slim
-
-ENV UV_LINK_MODE=copy UV_COMPILE_BYTECODE=1 PYTHONUNBUFFERED=1 MUJOCO_GL=egl
-RUN pip install --no-cache-dir uv
+# Images of the Roller Grasper stack, CPU only (no CUDA in the runtime image).
+# Build from the repository root (classic builder and BuildKit alike):
+#   docker build -f deploy/Dockerfile --target runtime -t roller-grasper:latest .
+#   docker build -f deploy/Dockerfile --target planner -t roller-grasper-planner:latest .
+#   docker build -f deploy/Dockerfile --target router  -t roller-grasper-router:latest .
+# BASE_IMAGE: any Debian-like image with python3.11 and its venv module; default the official
+# python:3.11-slim. Without a registry, make one from Debian's packages (deploy/test-compose.sh):
+#   debootstrap --variant=minbase --include=python3,python3-venv,python3-pip,ca-certificates bookworm DIR MIRROR
+#   tar -C DIR -c . | docker import - rg-base:bookworm
+#   docker build --build-arg BASE_IMAGE=rg-base:bookworm ...
+# The build installs from PyPI (build with --network host where containers have no bridge).
+#
+# Targets:
+#   runtime  every service but the planner (sim, hand emulator, hand_io, controller, tracker,
+#            recorder) and rg-router; no torch, no CUDA.
+#   planner  runtime + rg-planner and torch. PyPI has only CUDA builds of torch for Linux
+#            x86-64 (the +cpu wheels live on PyTorch's own index, which this build does not
+#            reach), and they do not import without their nvidia-* libraries: this image is
+#            large (sizes measured: deploy/README.md). Inference runs on the CPU.
+#   router   runtime whose entry point is rg-router (a Python Zenoh router taking zenohd's
+#            flags -l/-c/--cfg/--no-multicast-scouting): for compose where the stock
+#            eclipse/zenoh image cannot be pulled (RG_ROUTER_IMAGE=roller-grasper-router:latest).
+ARG BASE_IMAGE=python:3.11-slim
+ARG UV_VERSION=0.13.15
+FROM ${BASE_IMAGE} AS runtime
+ENV PYTHONUNBUFFERED=1 MUJOCO_GL=egl VIRTUAL_ENV=/opt/rg PATH=/opt/rg/bin:$PATH \
+    UV_COMPILE_BYTECODE=1 UV_LINK_MODE=copy UV_NO_CACHE=1 UV_PYTHON_DOWNLOADS=never
+# extra CAs (deploy/ca/*.crt) for a network whose proxy intercepts TLS; none by default
+COPY deploy/ca/ /usr/local/share/ca-certificates/rg/
+RUN if ls /usr/local/share/ca-certificates/rg/*.crt >/dev/null 2>&1; then update-ca-certificates; fi
+ENV SSL_CERT_FILE=/etc/ssl/certs/ca-certificates.crt PIP_CERT=/etc/ssl/certs/ca-certificates.crt UV_NATIVE_TLS=1
+# uv lives only as long as each install step (it is not needed at run time)
+ARG UV_VERSION
 WORKDIR /app
 COPY pyproject.toml uv.lock README.md ./
 COPY shared shared
 COPY stack stack
 COPY services services
-RUN uv sync --frozen --no-dev
-ENV PATH=/app/.venv/bin:$PATH
-# the router is a separate (stock zenohd) container; every service connects to it
-ENV RG_ZENOH_CONNECT=tcp/router:7447
-CMD ["rg", "--help"]
+COPY lab lab
+# third-party packages exactly as locked, then the project's packages without their deps
+# (rg-stack only for rg-router: its CLI's lab dependencies pull in torch). Rerun's bundled
+# viewer binary (rerun_cli, 280 MB) is dropped: a recorder in a container writes .rrd files
+# and serves gRPC; open them with the viewer on the host.
+RUN python3 -m venv /opt/uv && /opt/uv/bin/pip install --no-cache-dir --quiet "uv==${UV_VERSION}" \
+ && /opt/uv/bin/uv venv --python "$(command -v python3)" /opt/rg \
+ && /opt/uv/bin/uv export --frozen --no-dev --no-hashes --no-emit-workspace \
+      --package rg-sim --package rg-controller --package rg-tracker --package rg-recorder --package rg-hand-io \
+      -o /tmp/runtime.txt \
+ && /opt/uv/bin/uv pip install -r /tmp/runtime.txt \
+ && /opt/uv/bin/uv pip install --no-deps ./shared ./services/sim ./services/controller ./services/tracker \
+      ./services/recorder ./services/hand_io ./stack \
+ && rm -rf /opt/rg/lib/python3.11/site-packages/rerun_cli /opt/uv /tmp/runtime.txt \
+ && python -c "import rg_sim, rg_controller, rg_tracker, rg_recorder, rg_hand_io, rg_stack.router, rerun"
+# every service connects to the router on the host's loopback (compose uses host networking)
+ENV RG_ZENOH_CONNECT=tcp/127.0.0.1:7447
+CMD ["rg-sim", "--help"]
+
+FROM runtime AS planner
+ARG UV_VERSION
+RUN python3 -m venv /opt/uv && /opt/uv/bin/pip install --no-cache-dir --quiet "uv==${UV_VERSION}" \
+ && /opt/uv/bin/uv export --frozen --no-dev --no-hashes --no-emit-workspace --package rg-planner -o /tmp/planner.txt \
+ && /opt/uv/bin/uv pip install -r /tmp/planner.txt \
+ && /opt/uv/bin/uv pip install --no-deps ./services/planner \
+ && rm -rf /opt/uv /tmp/planner.txt \
+ && python -c "import rg_planner, torch; print('torch', torch.__version__, 'CUDA available:', torch.cuda.is_available())"
+CMD ["rg-planner", "--help"]
+
+FROM runtime AS router
+ENTRYPOINT ["rg-router"]
+CMD ["--no-multicast-scouting", "-l", "tcp/127.0.0.1:7447"]

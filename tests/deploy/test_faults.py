@@ -26,6 +26,7 @@ from rg_common.hand import JOINT_INDEX
 from rg_common.messages import (CancelReply, CancelRequest, JointCommand, ManipulateReply, ManipulateRequest, ObjectPose,
                                 ResetReply, ResetRequest, RollerState, StopCommand)
 from rg_common.zconfig import make_config
+from benchmarks import fuzz
 from rg_stack.clients import ServiceError, call
 from tests.zenoh_helpers import Liveliness, endpoint, free_port, python_module, spawn, stop, wait_for
 
@@ -272,3 +273,26 @@ def test_every_service_reconnects_within_5_s_after_a_router_restart(stack):
                ManipulateReply, 60.0)
     assert rep.success, rep
     print(f"tokens back {back_s:.2f} s after the router restart")
+
+
+FUZZ_PER_KEY = 200
+"""The suite's share of benchmarks/fuzz.py (10 000 per key there, result in benchmarks/results/fuzz.json)."""
+
+
+def test_fuzzed_payloads_crash_nothing_and_every_query_is_answered(stack):
+    st = stack
+    try:
+        sent = fuzz.fuzz_puts(st.session, FUZZ_PER_KEY, rate_hz=4000.0, seed=7)
+        queries = fuzz.fuzz_queries(st.session, FUZZ_PER_KEY, in_flight=16, timeout_s=20.0, seed=7)
+    finally:
+        _stop(st, "resume")
+    assert all(n == FUZZ_PER_KEY for n in sent.values()), sent
+    assert all(q["sent"] == FUZZ_PER_KEY and q["unanswered"] == 0 for q in queries.values()), queries
+    assert all(q["err"] > FUZZ_PER_KEY // 2 for q in queries.values()), queries  # the fuzz really is malformed mostly
+    assert all(st.running().values()), st.running()
+    assert wait_for(lambda: _alive(st), 5.0)
+    time.sleep(0.3)
+    _reset(st)
+    rep = call(st.session, keys.srv_manipulate(), ManipulateRequest("cube", _goal(20.0), use_planner=False, timeout_s=30.0),
+               ManipulateReply, 50.0)
+    assert rep.success, rep

@@ -28,6 +28,8 @@ def main(argv: list[str] | None = None) -> int:
                    help=f"endpoint to listen on, repeatable (default: {DEFAULT_ROUTER_ENDPOINT})")
     p.add_argument("--config", "-c", default=None, metavar="FILE", help="zenoh JSON5 config file")
     p.add_argument("--cfg", action="append", default=None, metavar="KEY:JSON5", help="extra config entry")
+    p.add_argument("--no-multicast-scouting", action="store_true",
+                   help="accepted for zenohd compatibility (compose runs either): multicast scouting is always off here")
     p.add_argument("--log-level", default="INFO")
     args = p.parse_args(argv)
     configure_logging("router", args.log_level)
