@@ -33,11 +33,9 @@ x-service: &service
     RG_STACK_KEY: ${RG_STACK_KEY:-}
   stop_grace_period: 5s
 
-x-planner: &planner
-  image: roller-grasper-planner:latest
-  build:
-    <<: *build
-    target: planner
+x-planner-build: &planner_build
+  <<: *build
+  target: planner
 
 services:
   router:
@@ -100,7 +98,9 @@ services:
     profiles: [sim, hardware, emulated]
 
   planner:
-    <<: [*planner, *service]
+    <<: *service
+    image: roller-grasper-planner:latest
+    build: *planner_build
     depends_on: [router]
     command: ["rg-planner", "--hand", "rg3", "--connect", "tcp/127.0.0.1:${RG_PORT:-7447}"]
     profiles: [sim, hardware, emulated]
@@ -147,7 +147,9 @@ services:
     profiles: [secure]
 
   planner_secure:
-    <<: [*planner, *service]
+    <<: *service
+    image: roller-grasper-planner:latest
+    build: *planner_build
     depends_on: [router_secure]
     volumes: ["${RG_CERTS:-./certs}:/certs:ro"]
     command: ["rg-planner", "--hand", "rg3", "--connect", "tls/localhost:${RG_PORT:-7447}",
