@@ -11,6 +11,7 @@
 # The build installs from PyPI (build with --network host where containers have no bridge).
 #
 # Targets:
+# Stages: deps (locked third-party packages), planner-deps (+ torch), then the targets:
 #   runtime  every service but the planner (sim, hand emulator, hand_io, controller, tracker,
 #            recorder) and rg-router; no torch, no CUDA.
 #   planner  runtime + rg-planner and torch. PyPI has only CUDA builds of torch for Linux
@@ -22,49 +23,68 @@
 #            eclipse/zenoh image cannot be pulled (RG_ROUTER_IMAGE=roller-grasper-router:latest).
 ARG BASE_IMAGE=python:3.11-slim
 ARG UV_VERSION=0.13.15
-FROM ${BASE_IMAGE} AS runtime
+
+# ---- deps: the locked third-party packages of every service but the planner (a layer that
+# changes only with uv.lock and the pyproject files, so a source edit rebuilds in seconds)
+FROM ${BASE_IMAGE} AS deps
+ARG UV_VERSION
 ENV PYTHONUNBUFFERED=1 MUJOCO_GL=egl VIRTUAL_ENV=/opt/rg PATH=/opt/rg/bin:$PATH \
     UV_COMPILE_BYTECODE=1 UV_LINK_MODE=copy UV_NO_CACHE=1 UV_PYTHON_DOWNLOADS=never
 # extra CAs (deploy/ca/*.crt) for a network whose proxy intercepts TLS; none by default
 COPY deploy/ca/ /usr/local/share/ca-certificates/rg/
 RUN if ls /usr/local/share/ca-certificates/rg/*.crt >/dev/null 2>&1; then update-ca-certificates; fi
 ENV SSL_CERT_FILE=/etc/ssl/certs/ca-certificates.crt PIP_CERT=/etc/ssl/certs/ca-certificates.crt UV_NATIVE_TLS=1
-# uv lives only as long as each install step (it is not needed at run time)
-ARG UV_VERSION
 WORKDIR /app
-COPY pyproject.toml uv.lock README.md ./
-COPY shared shared
-COPY stack stack
-COPY services services
-COPY lab lab
-# third-party packages exactly as locked, then the project's packages without their deps
-# (rg-stack only for rg-router: its CLI's lab dependencies pull in torch). Rerun's bundled
-# viewer binary (rerun_cli, 280 MB) is dropped: a recorder in a container writes .rrd files
-# and serves gRPC; open them with the viewer on the host.
+COPY pyproject.toml uv.lock ./
+COPY shared/pyproject.toml shared/
+COPY stack/pyproject.toml stack/
+COPY lab/pyproject.toml lab/
+COPY services/sim/pyproject.toml services/sim/
+COPY services/controller/pyproject.toml services/controller/
+COPY services/planner/pyproject.toml services/planner/
+COPY services/tracker/pyproject.toml services/tracker/
+COPY services/recorder/pyproject.toml services/recorder/
+COPY services/hand_io/pyproject.toml services/hand_io/
+# Rerun's bundled viewer binary (rerun_cli, 280 MB) is dropped: a recorder in a container
+# writes .rrd files and serves gRPC; open them with the viewer on the host.
 RUN python3 -m venv /opt/uv && /opt/uv/bin/pip install --no-cache-dir --quiet "uv==${UV_VERSION}" \
  && /opt/uv/bin/uv venv --python "$(command -v python3)" /opt/rg \
  && /opt/uv/bin/uv export --frozen --no-dev --no-hashes --no-emit-workspace \
       --package rg-sim --package rg-controller --package rg-tracker --package rg-recorder --package rg-hand-io \
       -o /tmp/runtime.txt \
  && /opt/uv/bin/uv pip install -r /tmp/runtime.txt \
- && /opt/uv/bin/uv pip install --no-deps ./shared ./services/sim ./services/controller ./services/tracker \
+ && rm -rf /opt/rg/lib/python3.11/site-packages/rerun_cli /tmp/runtime.txt
+
+# ---- runtime: the project's packages (without their deps; rg-stack only for rg-router: its
+# CLI's lab dependencies pull in torch)
+FROM deps AS runtime
+COPY README.md ./
+COPY shared shared
+COPY stack stack
+COPY services services
+RUN /opt/uv/bin/uv pip install --no-deps ./shared ./services/sim ./services/controller ./services/tracker \
       ./services/recorder ./services/hand_io ./stack \
- && rm -rf /opt/rg/lib/python3.11/site-packages/rerun_cli /opt/uv /tmp/runtime.txt \
  && python -c "import rg_sim, rg_controller, rg_tracker, rg_recorder, rg_hand_io, rg_stack.router, rerun"
 # every service connects to the router on the host's loopback (compose uses host networking)
 ENV RG_ZENOH_CONNECT=tcp/127.0.0.1:7447
 CMD ["rg-sim", "--help"]
 
-FROM runtime AS planner
-ARG UV_VERSION
-RUN python3 -m venv /opt/uv && /opt/uv/bin/pip install --no-cache-dir --quiet "uv==${UV_VERSION}" \
- && /opt/uv/bin/uv export --frozen --no-dev --no-hashes --no-emit-workspace --package rg-planner -o /tmp/planner.txt \
- && /opt/uv/bin/uv pip install -r /tmp/planner.txt \
- && /opt/uv/bin/uv pip install --no-deps ./services/planner \
- && rm -rf /opt/uv /tmp/planner.txt \
- && python -c "import rg_planner, torch; print('torch', torch.__version__, 'CUDA available:', torch.cuda.is_available())"
-CMD ["rg-planner", "--help"]
-
 FROM runtime AS router
 ENTRYPOINT ["rg-router"]
 CMD ["--no-multicast-scouting", "-l", "tcp/127.0.0.1:7447"]
+
+# ---- planner-deps: deps + torch (PyPI's CUDA build: see above). Last in the file: the classic
+# builder builds every stage before its target, and only the planner needs this one
+FROM deps AS planner-deps
+RUN /opt/uv/bin/uv export --frozen --no-dev --no-hashes --no-emit-workspace --package rg-planner -o /tmp/planner.txt \
+ && /opt/uv/bin/uv pip install -r /tmp/planner.txt && rm /tmp/planner.txt
+
+FROM planner-deps AS planner
+COPY README.md ./
+COPY shared shared
+COPY services/planner services/planner
+RUN /opt/uv/bin/uv pip install --no-deps ./shared ./services/planner \
+ && python -c "import rg_planner, torch; print('torch', torch.__version__, 'CUDA available:', torch.cuda.is_available())"
+ENV RG_ZENOH_CONNECT=tcp/127.0.0.1:7447
+CMD ["rg-planner", "--help"]
+

@@ -24,7 +24,7 @@ import threading
 
 import zenoh
 
-from rg_common import codec, keys, trust
+from rg_common import codec, keys
 from rg_common.errors import MessageError
 from rg_common.messages import ErrorReply, SwapReply, SwapRequest
 from rg_common.runtime import configure_logging, install_stop_signals
@@ -96,22 +96,16 @@ def cmd_up(args: argparse.Namespace) -> int:
         except ValueError as e:
             print(f"rg up: {e}", file=sys.stderr)
             return 2
-        env = dict(os.environ)
-        if not (env.get(trust.ENV_KEY) or env.get(trust.ENV_KEY_FILE)):
-            # a fresh stack key for this run: the services tag their puts with it (rg_common.trust)
-            key_file = os.path.join(run_dir, "stack.key")
-            trust.write_key_file(key_file, trust.new_key())
-            env[trust.ENV_KEY_FILE] = key_file
-        return _run_up(args, plan, lambda b: backend_args(b, run_dir, ports), env)
+        return _run_up(args, plan, lambda b: backend_args(b, run_dir, ports))
     finally:
         shutil.rmtree(run_dir, ignore_errors=True)
 
 
-def _run_up(args: argparse.Namespace, plan, swap_args, env: dict | None = None) -> int:
+def _run_up(args: argparse.Namespace, plan, swap_args) -> int:
     stop = threading.Event()
     install_stop_signals(stop)
     print(f"rg up: hand {args.hand}, backend {args.backend}, router on {args.listen}; starting {', '.join(plan.names)}", flush=True)
-    stack = Stack(plan, echo=lambda s: print(f"rg up: {s}", flush=True), env=env)
+    stack = Stack(plan, echo=lambda s: print(f"rg up: {s}", flush=True))
     stack.stop_event = stop
     stack.swap_backend_args = swap_args
     if getattr(args, "secure", None) is not None:

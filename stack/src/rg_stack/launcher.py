@@ -4,6 +4,10 @@ Every child starts through ``rg_stack.deathsig`` (``prctl(PR_SET_PDEATHSIG)``), 
 spawner thread that lives as long as the launcher: when ``rg up`` dies, even by SIGKILL, the
 kernel signals its children (SIGKILL; the recorder gets SIGTERM so that it can finish its file).
 
+Each run gives its children a fresh stack key (``$RG_STACK_KEY_FILE``, mode 0600, removed at
+stop) unless the environment already names one: the services tag their puts with it and the
+controller trusts only tagged poses (``rg_common.trust``).
+
 Policy: nothing is restarted. When any process exits on its own, the launcher says which one
 and with what code, stops all the others and exits non-zero (like honcho). SIGINT/SIGTERM
 stop every process: the services together first, then the recorder, the router last (each
@@ -16,10 +20,12 @@ import errno
 import logging
 import os
 import queue
+import shutil
 import signal
 import socket
 import subprocess
 import sys
+import tempfile
 import threading
 import time
 from collections.abc import Callable, Sequence
@@ -27,7 +33,7 @@ from dataclasses import dataclass, field
 
 import zenoh
 
-from rg_common import keys
+from rg_common import keys, trust
 from rg_common.errors import MessageError
 from rg_common.messages import SwapReply, SwapRequest
 from rg_common.runtime import answer_query
@@ -257,6 +263,7 @@ class Stack:
         self.procs_lock = threading.RLock()
         self.swap_backend_args: Callable[[str], dict[str, list[str]]] = lambda _b: {}
         """backend -> extra arguments of its processes (set by ``rg up``)."""
+        self._key_dir: str | None = None
         self.watcher_cfg: list[str] = []
         """Extra ``KEY:JSON5`` entries of the launcher's own session (``rg up --secure``: its certificate)."""
 
@@ -330,7 +337,18 @@ class Stack:
         self.echo(f"swap {old} -> {req.to}: " + ("done" if ok else detail))
         return SwapReply(ok, req.to, detail, tuple(n for n, _ in stopping), tuple(sorted(want)), kept)
 
+    def _ensure_stack_key(self) -> None:
+        """Give the children a fresh stack key (``rg_common.trust``) unless the environment has one."""
+        env = dict(os.environ if self.env is None else self.env)
+        if not (env.get(trust.ENV_KEY) or env.get(trust.ENV_KEY_FILE)):
+            self._key_dir = tempfile.mkdtemp(prefix="rg-key-")
+            path = os.path.join(self._key_dir, "stack.key")
+            trust.write_key_file(path, trust.new_key())
+            env[trust.ENV_KEY_FILE] = path
+        self.env = env
+
     def start(self) -> None:
+        self._ensure_stack_key()
         router, *rest = self.plan.processes
         self._spawn(router)
         self._session = self._open_watcher()
@@ -408,6 +426,9 @@ class Stack:
         for group in ([n for n in names if n not in (ROUTER, RECORDER)], [RECORDER], [ROUTER]):
             stop_processes([(n, self.procs[n]) for n in group if n in self.procs], self.echo)
         self.procs.clear()
+        if self._key_dir is not None:
+            shutil.rmtree(self._key_dir, ignore_errors=True)
+            self._key_dir = None
 
 
 class ProcessExited(RuntimeError):
