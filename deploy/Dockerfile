@@ -65,8 +65,11 @@ COPY services services
 RUN /opt/uv/bin/uv pip install --no-deps ./shared ./services/sim ./services/controller ./services/tracker \
       ./services/recorder ./services/hand_io ./stack \
  && python -c "import rg_sim, rg_controller, rg_tracker, rg_recorder, rg_hand_io, rg_stack.router, rerun"
-# every service connects to the router on the host's loopback (compose uses host networking)
-ENV RG_ZENOH_CONNECT=tcp/127.0.0.1:7447
+# every service connects to the router on the host's loopback (compose uses host networking).
+# No GL library is installed (Mesa's EGL with llvmpipe would add ~150-200 MB): MUJOCO_GL is
+# left empty, so the sim imports and runs (truth tracking); its simulated camera
+# (--tracking tags-imu) needs libegl1 + libgl1-mesa-dri in an image derived from this one.
+ENV RG_ZENOH_CONNECT=tcp/127.0.0.1:7447 MUJOCO_GL=""
 CMD ["rg-sim", "--help"]
 
 FROM runtime AS router
