@@ -4,6 +4,8 @@
     python deploy/compose_client.py ENDPOINT gone NAME [--timeout S]
     python deploy/compose_client.py ENDPOINT plan
     python deploy/compose_client.py ENDPOINT manipulate [--deg 30] [--planner]
+    python deploy/compose_client.py ENDPOINT refused          (secure profile: a session without a certificate)
+  --config FILE: a Zenoh client config (e.g. the client.json5 of `rg certs`), ENDPOINT still applies
 
 ``manipulate`` resets the cube in the sim, asks srv/manipulate for a rotation about z and
 judges the outcome on the sim's ground truth (``state/sim/object_pose_truth``), not on the
@@ -51,14 +53,25 @@ def _truth(s: zenoh.Session) -> Pose:
 def main(argv: list[str] | None = None) -> int:
     p = argparse.ArgumentParser(description=__doc__.split("\n")[0])
     p.add_argument("endpoint")
-    p.add_argument("what", choices=("alive", "gone", "plan", "manipulate"))
+    p.add_argument("what", choices=("alive", "gone", "plan", "manipulate", "refused"))
     p.add_argument("names", nargs="?", default="")
     p.add_argument("--timeout", type=float, default=120.0)
     p.add_argument("--deg", type=float, default=30.0)
     p.add_argument("--planner", action="store_true")
+    p.add_argument("--config", default=None, metavar="FILE")
     a = p.parse_args(argv)
     t0 = time.monotonic()
-    with zenoh.open(make_config(connect=[a.endpoint])) as s:
+    if a.what == "refused":
+        cfg = make_config(connect=[a.endpoint])
+        cfg.insert_json5("connect/timeout_ms", '{"client": 2000}')
+        try:
+            zenoh.open(cfg).close()
+        except zenoh.ZError as e:
+            print(f"refused: a session without a certificate cannot connect to {a.endpoint} ({str(e).splitlines()[0][:80]})")
+            return 0
+        print(f"refused: FAIL, a session without a certificate connected to {a.endpoint}", file=sys.stderr)
+        return 1
+    with zenoh.open(make_config(connect=[a.endpoint], config_file=a.config)) as s:
         if a.what in ("alive", "gone"):
             want = {n for n in a.names.split(",") if n}
             while time.monotonic() - t0 < a.timeout:

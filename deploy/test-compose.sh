@@ -9,7 +9,9 @@
 #      on the sim's ground truth;
 #   5. the sim container stopped and started again: the controller container survives (same
 #      start time, no restart) and serves the next manipulation;
-#   6. everything stopped (every container's exit code 0) and brought down.
+#   6. everything stopped (every container's exit code 0) and brought down;
+#   7. the same for `--profile secure` (certificates from `rg certs`): a session without a
+#      certificate is refused, the client certificate manipulates the cube (judged on truth).
 # Needs: root, dockerd (`dockerd --bridge=none --iptables=false &`), `docker compose`, debootstrap
 # (only when the base image is missing), the project's venv (uv sync). Run from anywhere:
 #   bash deploy/test-compose.sh 2>&1 | tee deploy/test-compose.log
@@ -103,5 +105,25 @@ ls -l "$RG_RECORDINGS"
 [ -s "$RG_RECORDINGS/stack.rrd" ] || fail "the recorder wrote no stack.rrd"
 "${COMPOSE[@]}" down --remove-orphans -t 10
 [ -z "$(docker ps -aq --filter label=com.docker.compose.project=roller-grasper)" ] || fail "containers left behind"
+
+step "profile secure: mTLS + ACL by certificate name (rg certs), router on tls/localhost:${RG_PORT}"
+export RG_CERTS=$(mktemp -d /tmp/rg-compose-certs.XXXXXX)
+rmdir "$RG_CERTS"
+uv run --frozen rg certs --out "$RG_CERTS"
+COMPOSE=(docker compose -f deploy/compose.yaml --profile secure)
+SEP="tls/localhost:${RG_PORT}"
+SCLIENT=(uv run --frozen python deploy/compose_client.py "$SEP" --config "$RG_CERTS/client.json5")
+"${COMPOSE[@]}" up -d --no-build
+"${SCLIENT[@]}" alive sim,controller,planner,recorder --timeout 180 || fail "not every secured service came alive"
+uv run --frozen python deploy/compose_client.py "$SEP" refused || fail "an anonymous session connected"
+uv run --frozen python deploy/compose_client.py "tcp/127.0.0.1:${RG_PORT}" refused || fail "plain TCP connected"
+"${SCLIENT[@]}" manipulate --deg 30 --planner || fail "secured manipulation"
+"${COMPOSE[@]}" stop -t 10
+for id in $("${COMPOSE[@]}" ps -aq); do
+  echo "$(docker inspect -f '{{.Name}} exit {{.State.ExitCode}}' "$id")"
+  [ "$(docker inspect -f '{{.State.ExitCode}}' "$id")" = 0 ] || fail "a secured container exited non-zero"
+done
+"${COMPOSE[@]}" down --remove-orphans -t 10
+rm -rf "$RG_CERTS"
 
 step "PASS: deploy/test-compose.sh ($(( $(date +%s) - T0 )) s)"
