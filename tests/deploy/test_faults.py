@@ -13,6 +13,7 @@ from __future__ import annotations
 
 import os
 import signal
+import subprocess
 import threading
 import time
 
@@ -178,8 +179,12 @@ def test_estop_ends_the_manipulation_and_refuses_motion_until_resume(stack):
         with pytest.raises(ServiceError) as e:
             call(st.session, keys.srv_sim_reset(), ResetRequest("cube", Pose.identity()), ResetReply, 10.0)
         assert e.value.error == "estopped"
-    finally:
+    except BaseException:
         _stop(st, "resume")
+        raise
+    # lifted with the CLI: `rg stop --resume` (its puts must reach the sim and the controller)
+    out = subprocess.run(python_module("rg_stack", "stop", "--resume", "--connect", st.ep), capture_output=True, text=True, timeout=60)
+    assert out.returncode == 0 and "resume published" in out.stdout, out.stdout + out.stderr
     time.sleep(0.2)
     _reset(st)
     rep = call(st.session, keys.srv_manipulate(), ManipulateRequest("cube", _goal(20.0), use_planner=False, timeout_s=30.0),

@@ -120,6 +120,7 @@ def _targets(s: zenoh.Session) -> np.ndarray:
 def test_puts_on_cmd_joints_from_a_role_without_the_right_move_nothing(secured, role):
     certs, ep, _, client = secured
     before = _targets(client)
+    truth_before = _truth(client)
     assert abs(before[JOINT_INDEX["A_base"]] - 0.2) > 0.05  # the spoof below would be visible
     with zenoh.open(_cfg(certs, role, ep)) as s:
         for _ in range(100):
@@ -128,6 +129,8 @@ def test_puts_on_cmd_joints_from_a_role_without_the_right_move_nothing(secured, 
         time.sleep(0.3)
     after = _targets(client)
     np.testing.assert_allclose(after, before, atol=1e-6)
+    moved = pose_errors(truth_before, _truth(client))
+    assert moved[0] < 5e-4 and moved[1] < 1e-3, moved  # the held cube did not move either (on truth)
 
 
 def test_a_client_certificate_can_plan_and_manipulate(secured):
