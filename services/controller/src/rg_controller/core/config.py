@@ -171,6 +171,18 @@ class ControllerConfig:
     off 94.7 %, 0.5 rad 96.3 %, 0.8 rad 92.7 % (with a sticky aim sense: 0.5 96.0 %, 0.65
     95.7 %); it costs unwanted motion (median 1.1 -> 1.5 mm and 1.5 -> 2.6 deg on turns)."""
     ik_reaim_damping_m: float = 0.05
+    unload_reaim_squeeze: float = 1.0
+    """IK mode, ours: fraction of its nominal squeeze (base lead) a finger keeps while it re-aims
+    (its pivot farther than ``ik_reaim_rad`` from its aim): at most one finger at a time is
+    unloaded, its base target is measured + this fraction of the nominal lead, its pivot turns
+    to the aim at ``pivot_aim_step_rad`` per step, its roller holds, and it re-engages (the
+    squeeze floor pulls the lead back) once within ``unload_reaim_done_rad``. 1: off (the
+    loaded re-aim of ``ik_reaim_rad``)."""
+    unload_reaim_done_rad: float = 0.1
+    unload_reaim_hold: bool = True
+    """While a finger re-aims unloaded, the other fingers hold (no object motion commanded)."""
+    unload_reaim_palm: bool = True
+    """The palm may be unloaded to re-aim too."""
     max_pivot_lead_rad: float = math.radians(20.0)
     """IK mode: pivot targets accumulate like base and roller targets, within this of the measurement."""
 
