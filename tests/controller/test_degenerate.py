@@ -184,3 +184,34 @@ def test_shape_contacts_never_give_nan():
             targets, state, info = step(cfg, q, pose, goal, state, shape=shapes[k % 3])
             _finite_output(targets, state, info)
             assert not info.hold or info.termination.done
+
+
+@pytest.mark.filterwarnings("error")
+@pytest.mark.parametrize("overrides", [{}, {"unload_reaim_squeeze": 0.5}, {"ik_reaim_stall_steps": 0}])
+def test_rollers_exactly_at_box_corners_edges_and_inside(overrides):
+    """Roller centres exactly at a sharp box's corner, on an edge, at its centre and exactly
+    one roller radius off a corner along the diagonal (the closest point is the corner itself,
+    its normal the diagonal); the goal equal to the pose (zero-size motion) or a pure turn or
+    shift; several steps each (re-aim and squeeze state carried)."""
+    from rg_common.contact_geometry import BoxShape
+
+    from rg_controller.core import forward_kinematics as fk
+
+    cfg = ControllerConfig(**overrides)
+    q = nominal_joints()
+    centres = fk(q).roller_centre
+    h = 0.02
+    shape = BoxShape.of([[0, 0, 0]], [[h, h, h]])
+    corner = np.array([h, h, h])
+    diag = corner / np.linalg.norm(corner)
+    placements = [corner, np.array([h, h, 0.0]), np.zeros(3), corner + hand.ROLLER_RADIUS_M * diag,
+                  np.array([h, 0.0, 0.0]), np.array([h + hand.ROLLER_RADIUS_M, 0.0, 0.0])]
+    for i, p_obj in enumerate(placements):
+        for finger in (i % 3, 3):  # a revolute finger and the palm
+            pose = Pose.of(centres[finger] - p_obj, (1.0, 0.0, 0.0, 0.0))  # that roller's centre at p_obj
+            for goal in (pose, Pose.of(pose.position, (math.cos(0.1), math.sin(0.1), 0.0, 0.0)),
+                         Pose.of(pose.position + [0.0, 0.0, 0.006], pose.quat)):
+                state = init_state(q)
+                for _ in range(2):
+                    targets, state, info = step(cfg, q, pose, goal, state, shape=shape)
+                    _finite_output(targets, state, info)

@@ -171,6 +171,10 @@ class ControllerConfig:
     off 94.7 %, 0.5 rad 96.3 %, 0.8 rad 92.7 % (with a sticky aim sense: 0.5 96.0 %, 0.65
     95.7 %); it costs unwanted motion (median 1.1 -> 1.5 mm and 1.5 -> 2.6 deg on turns)."""
     ik_reaim_damping_m: float = 0.05
+    ik_reaim_stall_steps: int = 0
+    """Ours: the re-aim of ``ik_reaim_rad`` only acts once the progress metric has not improved
+    (by ``stuck_min_improvement`` on its best) for this many steps; before that the damped IK
+    alone moves the pivots. 0: always."""
     unload_reaim_squeeze: float = 1.0
     """IK mode, ours: fraction of its nominal squeeze (base lead) a finger keeps while it re-aims
     (its pivot farther than ``ik_reaim_rad`` from its aim): at most one finger at a time is

@@ -243,7 +243,8 @@ def step(
         pref = (pivot_cmd - kin.pivot) * config.ik_aim_weight
         damping = None
         if config.ik_reaim_rad > 0:  # far from its aim the pivot re-aims; base and spin take its drag
-            far = np.abs(pivot_goal - kin.pivot) > config.ik_reaim_rad
+            stalled = tracker.steps - 1 - tracker.best_step >= config.ik_reaim_stall_steps
+            far = (np.abs(pivot_goal - kin.pivot) > config.ik_reaim_rad) & stalled
             damping = np.where(far, config.ik_reaim_damping_m, config.ik_pivot_damping_m)
         if unloading >= 0 and config.unload_reaim_hold:  # the others hold while one finger re-aims
             v_ik, pref = np.zeros_like(v_c), np.zeros_like(pref)
