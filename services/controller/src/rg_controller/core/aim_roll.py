@@ -74,6 +74,18 @@ def desired_object_motion(config: ControllerConfig, pose: Pose, goal: Pose) -> t
     return dp, dtheta, float(e_p), e_q
 
 
+def yield_to_side_error(config: ControllerConfig, dp: np.ndarray, dtheta: np.ndarray, pos_growth_m: float,
+                        ori_growth: float) -> tuple[np.ndarray, np.ndarray]:
+    """(dp, dtheta) with the rotation scaled down while the position error has grown beyond
+    ``side_error_pos_m`` over its initial value (to zero at twice that), and the translation
+    likewise for the orientation error (``side_error_ori``); ``side_error_yield`` of it."""
+    def factor(growth: float, threshold: float) -> float:
+        f = min(1.0, max(0.0, 2.0 - growth / threshold)) if threshold > 0 else 1.0
+        return 1.0 - config.side_error_yield * (1.0 - f)
+
+    return dp * factor(ori_growth, config.side_error_ori), dtheta * factor(pos_growth_m, config.side_error_pos_m)
+
+
 def approach_error(e: float, boost: float, floor: float) -> float:
     """Final-approach gain schedule: the error the gain multiplies, max(e, min(floor, boost e)).
 
