@@ -44,7 +44,7 @@ from rg_common import hand
 from rg_common.geometry import Pose, orientation_error, quat_conj, quat_mul, quat_to_rotvec
 
 from .config import ControllerConfig
-from .kinematics import PIVOT_IDX, FingerKinematics, base_motion
+from .kinematics import IS_PALM, PIVOT_IDX, FingerKinematics, base_motion
 from .vec import EPS, cross, dot, regularised_ratio, safe_normalize
 
 
@@ -164,6 +164,9 @@ def aim_pivot(
     aimed = n > config.min_velocity_m
     raw = np.arctan2(dot(a, kin.pivot_quarter_axis), dot(a, kin.pivot_zero_axis))
     goal = nearest_equivalent_angle(raw, kin.pivot)
+    if config.pivot_range_aware:  # the nearest equivalent beyond the joint's range: the other one
+        lo, hi = hand.JOINT_LOWER[PIVOT_IDX], hand.JOINT_UPPER[PIVOT_IDX]
+        goal = np.where(goal > hi, goal - math.pi, np.where(goal < lo, goal + math.pi, goal))
     if drag_help is not None and config.pivot_tie_band_rad > 0:
         other = goal - math.pi * np.where(goal >= kin.pivot, 1.0, -1.0)
         tie = np.abs(goal - kin.pivot) > 0.5 * math.pi - config.pivot_tie_band_rad
@@ -224,7 +227,8 @@ def base_direction(kin: FingerKinematics, contact_points: np.ndarray) -> np.ndar
 
 
 def contact_ik(kin: FingerKinematics, contact_points: np.ndarray, v_c: np.ndarray, pivot_pref: np.ndarray,
-               config: ControllerConfig, pivot_damping_m: np.ndarray | None = None) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+               config: ControllerConfig, pivot_damping_m: np.ndarray | None = None, normals: np.ndarray | None = None,
+               twist: np.ndarray | None = None) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
     """(base, pivot, roller) increments per finger whose roller material contact point moves by
     v_c (damped least squares, 3 x 3 per finger).
 
@@ -234,7 +238,13 @@ def contact_ik(kin: FingerKinematics, contact_points: np.ndarray, v_c: np.ndarra
     min |J x - v_c|^2 + |L (x - x_pref)|^2 with L = diag(base, pivot, roller damping in metres)
     and x_pref = (0, ``pivot_pref``, 0): where the contact lies near the pivot axis (drag lever
     below ~the pivot damping) the pivot follows the aim, elsewhere its drag is used as the
-    motion it is instead of disturbing the object."""
+    motion it is instead of disturbing the object.
+
+    Twist (``ik_twist_weight_m`` > 0, with ``normals`` and the object's desired rotation
+    ``twist``): a fourth, weighted row asks the finger's angular velocity about the contact
+    normal, (z1.n, z2.n, a.n) per unit joint rate (palm base: 0), to equal the object's,
+    dtheta.n: the contact's torsional friction transmits that spin to the object (condim 4 in
+    the sim), so a pivot turning under load twists the object about the contact normal."""
     r = contact_points - kin.roller_centre
     cols = np.stack([base_motion(kin, contact_points), cross(kin.pivot_axis, r), cross(kin.roller_axis, r)], axis=-1)
     n = len(v_c)
@@ -246,5 +256,11 @@ def contact_ik(kin: FingerKinematics, contact_points: np.ndarray, v_c: np.ndarra
     pref = np.zeros((n, 3))
     pref[:, 1] = pivot_pref
     b = np.einsum("fji,fj->fi", cols, v_c) + lam * pref
+    if config.ik_twist_weight_m > 0 and normals is not None and twist is not None:
+        spin = np.stack([np.where(IS_PALM, 0.0, dot(kin.base_axis, normals)), dot(kin.pivot_axis, normals),
+                         dot(kin.roller_axis, normals)], axis=-1)
+        w2 = config.ik_twist_weight_m ** 2
+        a = a + w2 * spin[:, :, None] * spin[:, None, :]
+        b = b + w2 * spin * dot(np.broadcast_to(twist, normals.shape), normals)[:, None]
     x = np.linalg.solve(a, b[..., None])[..., 0]
     return x[:, 0], x[:, 1], x[:, 2]

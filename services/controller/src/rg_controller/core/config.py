@@ -180,6 +180,12 @@ class ControllerConfig:
     off 94.7 %, 0.5 rad 96.3 %, 0.8 rad 92.7 % (with a sticky aim sense: 0.5 96.0 %, 0.65
     95.7 %); it costs unwanted motion (median 1.1 -> 1.5 mm and 1.5 -> 2.6 deg on turns)."""
     ik_reaim_damping_m: float = 0.05
+    pivot_range_aware: bool = False
+    """Ours: where the aim's nearest equivalent lies beyond the pivot's range (+-pi), aim at the
+    other equivalent (a re-aim) instead of pressing the pivot against its stop."""
+    ik_twist_weight_m: float = 0.0
+    """Ours: weight (m per rad) of the IK's torsion row (``aim_roll.contact_ik``): each finger's
+    spin about its contact normal should match the object's. 0: off."""
     ik_reaim_stall_steps: int = 50
     """Ours: the re-aim of ``ik_reaim_rad`` only acts once the progress metric has not improved
     (by ``stuck_min_improvement`` on its best) for this many steps; before that the damped IK

@@ -239,7 +239,8 @@ def step(
     base_limit = np.where(IS_PALM, config.max_palm_step_m, config.max_base_step_rad)
     prev = state.targets if state.targets is not None and np.all(np.isfinite(state.targets)) else q
     reachable_goal = np.clip(pivot_goal, hand.JOINT_LOWER[PIVOT_IDX], hand.JOINT_UPPER[PIVOT_IDX])
-    unloading = _unloading_finger(config, state.unloading, np.abs(reachable_goal - kin.pivot), lost, aimed)
+    stalled = tracker.steps - 1 - tracker.best_step >= config.ik_reaim_stall_steps
+    unloading = _unloading_finger(config, state.unloading, np.abs(reachable_goal - kin.pivot), aimed & stalled)
     unloaded = np.arange(N_FINGERS) == unloading
     lost = lost & ~unloaded  # an unloaded finger may read as lost: it is not closed on the object
     if config.contact_ik:
@@ -248,14 +249,14 @@ def step(
         pref = (pivot_cmd - kin.pivot) * config.ik_aim_weight
         damping = None
         if config.ik_reaim_rad > 0:  # far from its aim the pivot re-aims; base and spin take its drag
-            stalled = tracker.steps - 1 - tracker.best_step >= config.ik_reaim_stall_steps
             far = (np.abs(pivot_goal - kin.pivot) > config.ik_reaim_rad) & stalled
             damping = np.where(far, config.ik_reaim_damping_m, config.ik_pivot_damping_m)
         if unloading >= 0 and config.unload_reaim_hold:  # the others hold while one finger re-aims
             v_ik, pref = np.zeros_like(v_c), np.zeros_like(pref)
         else:
             v_ik = v_c
-        d_base, d_pivot, d_roller = aim_roll.contact_ik(kin, p_c, v_ik, pref, config, damping)
+        d_base, d_pivot, d_roller = aim_roll.contact_ik(kin, p_c, v_ik, pref, config, damping, n_c,
+                                                        dtheta if v_ik is v_c else np.zeros(3))
         # the unloaded finger: pivot to its aim at the aim rate, roller held (its base below)
         d_pivot = np.where(unloaded, np.clip(reachable_goal - prev[PIVOT_IDX], -config.pivot_step_limit_rad,
                                              config.pivot_step_limit_rad), d_pivot)
@@ -315,8 +316,7 @@ def step(
     return targets, new_state, info
 
 
-def _unloading_finger(config: ControllerConfig, current: int, aim_gap: np.ndarray, lost: np.ndarray,
-                      aimed: np.ndarray) -> int:
+def _unloading_finger(config: ControllerConfig, current: int, aim_gap: np.ndarray, aimed: np.ndarray) -> int:
     """The finger that re-aims unloaded this step (-1: none): the current one until its pivot is
     within ``unload_reaim_done_rad`` of its aim, else the one farthest from
     its aim beyond ``ik_reaim_rad``."""
