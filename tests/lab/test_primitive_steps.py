@@ -32,6 +32,7 @@ def test_unwanted_motion_closed_forms():
     assert 4.0 < deg < 4.8  # hypot(~4, 2), the composition is not exactly additive
 
 
+@pytest.mark.slow
 def test_primitive_steps_in_the_sim():
     """One feasible start per object, an 11-degree turn and a 6 mm shift from it: 12 episodes.
     With seed 7 the controller reaches 10 of them (the turns of cube_w_opening and the mug are
@@ -50,6 +51,7 @@ def test_primitive_steps_in_the_sim():
     assert np.median([r["unwanted_deg"] for r in rows]) < 3.0
 
 
+@pytest.mark.slow
 def test_command_resumes_and_refuses_other_settings(tmp_path):
     out = tmp_path / "steps"
     argv = ["--objects", "cube", "--kinds", "trans", "--starts", "1", "--seed", str(SEED), "--out", str(out)]

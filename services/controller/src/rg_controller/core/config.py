@@ -183,7 +183,7 @@ class ControllerConfig:
     pivot_range_aware: bool = False
     """Ours: where the aim's nearest equivalent lies beyond the pivot's range (+-pi), aim at the
     other equivalent (a re-aim) instead of pressing the pivot against its stop."""
-    ik_twist_weight_m: float = 0.0
+    ik_twist_weight_m: float = 0.005
     """Ours: weight (m per rad) of the IK's torsion row (``aim_roll.contact_ik``): each finger's
     spin about its contact normal should match the object's. 0: off."""
     ik_reaim_stall_steps: int = 50
