@@ -74,18 +74,6 @@ def desired_object_motion(config: ControllerConfig, pose: Pose, goal: Pose) -> t
     return dp, dtheta, float(e_p), e_q
 
 
-def yield_to_side_error(config: ControllerConfig, dp: np.ndarray, dtheta: np.ndarray, pos_growth_m: float,
-                        ori_growth: float) -> tuple[np.ndarray, np.ndarray]:
-    """(dp, dtheta) with the rotation scaled down while the position error has grown beyond
-    ``side_error_pos_m`` over its initial value (to zero at twice that), and the translation
-    likewise for the orientation error (``side_error_ori``); ``side_error_yield`` of it."""
-    def factor(growth: float, threshold: float) -> float:
-        f = min(1.0, max(0.0, 2.0 - growth / threshold)) if threshold > 0 else 1.0
-        return 1.0 - config.side_error_yield * (1.0 - f)
-
-    return dp * factor(ori_growth, config.side_error_ori), dtheta * factor(pos_growth_m, config.side_error_pos_m)
-
-
 def approach_error(e: float, boost: float, floor: float) -> float:
     """Final-approach gain schedule: the error the gain multiplies, max(e, min(floor, boost e)).
 
@@ -164,9 +152,6 @@ def aim_pivot(
     aimed = n > config.min_velocity_m
     raw = np.arctan2(dot(a, kin.pivot_quarter_axis), dot(a, kin.pivot_zero_axis))
     goal = nearest_equivalent_angle(raw, kin.pivot)
-    if config.pivot_range_aware:  # the nearest equivalent beyond the joint's range: the other one
-        lo, hi = hand.JOINT_LOWER[PIVOT_IDX], hand.JOINT_UPPER[PIVOT_IDX]
-        goal = np.where(goal > hi, goal - math.pi, np.where(goal < lo, goal + math.pi, goal))
     if drag_help is not None and config.pivot_tie_band_rad > 0:
         other = goal - math.pi * np.where(goal >= kin.pivot, 1.0, -1.0)
         tie = np.abs(goal - kin.pivot) > 0.5 * math.pi - config.pivot_tie_band_rad

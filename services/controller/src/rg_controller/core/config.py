@@ -61,15 +61,6 @@ class ControllerConfig:
     """Eq. 5 error (~25 deg) below which the commanded rotation is held at k_w * 0.15 = 0.003 rad
     (0.17 deg) per step, until 3 k_w e_q is smaller."""
 
-    side_error_yield: float = 0.0
-    """Ours: when the position error has grown more than ``side_error_pos_m`` beyond its value at
-    the episode's first step, the commanded rotation is scaled down (linearly to zero at twice
-    that growth), and likewise the commanded translation when the eq. 5 error has grown more
-    than ``side_error_ori`` beyond its first value; this is the fraction of that scaling applied
-    (1: full, 0: off). A turn that carries the object off pauses until the position is back."""
-    side_error_pos_m: float = 0.003
-    side_error_ori: float = 0.02
-
     # ------------------------------------------------------------ per-step increment limits
     max_base_step_rad: float = PHYSICS_SUBSTEPS_PER_CONTROL_STEP * _BASE_PER_PHYSICS_STEP_RAD
     """4 deg per control step (0.08 deg per physics step x 50)."""
@@ -180,9 +171,6 @@ class ControllerConfig:
     off 94.7 %, 0.5 rad 96.3 %, 0.8 rad 92.7 % (with a sticky aim sense: 0.5 96.0 %, 0.65
     95.7 %); it costs unwanted motion (median 1.1 -> 1.5 mm and 1.5 -> 2.6 deg on turns)."""
     ik_reaim_damping_m: float = 0.05
-    pivot_range_aware: bool = False
-    """Ours: where the aim's nearest equivalent lies beyond the pivot's range (+-pi), aim at the
-    other equivalent (a re-aim) instead of pressing the pivot against its stop."""
     ik_twist_weight_m: float = 0.005
     """Ours: weight (m per rad) of the IK's torsion row (``aim_roll.contact_ik``): each finger's
     spin about its contact normal should match the object's. 0: off."""

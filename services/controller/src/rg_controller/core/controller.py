@@ -70,8 +70,6 @@ class ControllerState:
     lost_run: np.ndarray | None = None
     """Per finger: consecutive steps with a raw contact loss (flag or geometry)."""
     unloading: int = -1
-    initial_errors: tuple[float, float] | None = None
-    """(e_p, e_q) at the episode's first step (``side_error_yield``)."""
     """The finger re-aiming unloaded (``unload_reaim_squeeze``), -1: none."""
 
     @property
@@ -202,9 +200,6 @@ def step(
     else:
         n_c, p_c = aim_roll.contact_geometry(kin, centre, r)
     dp, dtheta, _, _ = aim_roll.desired_object_motion(config, pose, goal_v)
-    initial_errors = state.initial_errors if state.initial_errors is not None else (e_p, e_q)
-    if config.side_error_yield > 0:
-        dp, dtheta = aim_roll.yield_to_side_error(config, dp, dtheta, e_p - initial_errors[0], e_q - initial_errors[1])
     v_c = aim_roll.contact_velocities(dp, dtheta, centre, p_c)
 
     # eqs. 2-4
@@ -311,8 +306,7 @@ def step(
     if not (np.all(np.isfinite(targets)) and _info_finite(info)):
         return _hold(q, state, tracker, "internal non-finite value", e_p, e_q)
     new_state = ControllerState(targets=targets, tracker=tracker, sphere_offset_obj_m=offset, sphere_radius_m=radius_ref,
-                                base_lead_ref=lead_ref, lost_run=lost_run, unloading=unloading,
-                                initial_errors=initial_errors)
+                                base_lead_ref=lead_ref, lost_run=lost_run, unloading=unloading)
     return targets, new_state, info
 
 
