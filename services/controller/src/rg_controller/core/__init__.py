@@ -47,6 +47,8 @@ Since issue 13 (defaults; ``docs/manipulation.md``, measured on the primitive-st
   preference on the pivot, followed outright by a pivot far from it (``ik_reaim_rad``). Pivot
   targets then accumulate like base and roller targets (``max_pivot_lead_rad``).
 * Optional contact-loss hysteresis (``contact_loss_steps``).
+* The far-pivot re-aim waits for a stall (``ik_reaim_stall_steps``), and the IK has a torsion
+  row (``ik_twist_weight_m``): a finger's spin about its contact normal matches the object's.
 """
 
 from .aim_roll import (

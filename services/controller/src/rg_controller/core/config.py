@@ -169,15 +169,27 @@ class ControllerConfig:
     cube's 1 cm +y shift from the centre: fingers B and C, 30 deg off axis, stop at pivot
     ~40 deg with the aim at ~90 deg, stuck; 3 of the 6 acceptance cases stuck). Tuning seeds:
     off 94.7 %, 0.5 rad 96.3 %, 0.8 rad 92.7 % (with a sticky aim sense: 0.5 96.0 %, 0.65
-    95.7 %); it costs unwanted motion (median 1.1 -> 1.5 mm and 1.5 -> 2.6 deg on turns)."""
+    95.7 %); it costs unwanted motion (median 1.1 -> 1.5 mm and 1.5 -> 2.6 deg on turns), which
+    is why it now waits for a stall (``ik_reaim_stall_steps``)."""
     ik_reaim_damping_m: float = 0.05
     ik_twist_weight_m: float = 0.005
     """Ours: weight (m per rad) of the IK's torsion row (``aim_roll.contact_ik``): each finger's
-    spin about its contact normal should match the object's. 0: off."""
+    spin about its contact normal should match the object's. The sim's contacts have torsional
+    friction (condim 4, 0.005 m against 1 for sliding), so a pivot turning under load also twists
+    the object about that contact's normal, which the three translational rows cannot see
+    (rectangular turn 4 of the tuning set turned the wrong way from the first step with the
+    pivots moving 1 deg per step). Tuning seeds (with the 50-step stall gate): 0 98.7 %,
+    0.005 m 99.0 %, 0.02 m 97.0 %; median unwanted motion 1.15 / 0.62 mm and 1.66 / 1.38 deg
+    (turns / shifts) -> 0.95 / 0.44 mm and 1.41 / 0.88 deg at 0.005 m. 0: off."""
     ik_reaim_stall_steps: int = 50
     """Ours: the re-aim of ``ik_reaim_rad`` only acts once the progress metric has not improved
     (by ``stuck_min_improvement`` on its best) for this many steps; before that the damped IK
-    alone moves the pivots. 0: always."""
+    alone moves the pivots, so a primitive step is not dragged off by the swings at its start,
+    and the large motions that the damped IK alone leaves stuck (the acceptance cases) still get
+    their re-aim. 0: always (the loaded re-aim from the first step). Primitive steps, tuning
+    seeds: always 96.3 %, 25 steps 97.5 % (on 158 episodes, 2 lost, none won), 50 steps 98.7 %;
+    median unwanted motion on turns 1.50 mm / 2.56 deg -> 1.15 mm / 1.66 deg, on shifts
+    1.02 mm / 2.67 deg -> 0.62 mm / 1.38 deg."""
     unload_reaim_squeeze: float = 1.0
     """IK mode, ours: fraction of its nominal squeeze (base lead) a finger keeps while it re-aims
     (its pivot farther than ``ik_reaim_rad`` from its aim): at most one finger at a time is
