@@ -187,7 +187,7 @@ def test_shape_contacts_never_give_nan():
 
 
 @pytest.mark.filterwarnings("error")
-@pytest.mark.parametrize("overrides", [{}, {"unload_reaim_squeeze": 0.5}, {"ik_reaim_stall_steps": 0}])
+@pytest.mark.parametrize("overrides", [{}, {"ik_reaim_stall_steps": 0}, {"ik_twist_weight_m": 0.0}])
 def test_rollers_exactly_at_box_corners_edges_and_inside(overrides):
     """Roller centres exactly at a sharp box's corner, on an edge, at its centre and exactly
     one roller radius off a corner along the diagonal (the closest point is the corner itself,

@@ -190,18 +190,6 @@ class ControllerConfig:
     seeds: always 96.3 %, 25 steps 97.5 % (on 158 episodes, 2 lost, none won), 50 steps 98.7 %;
     median unwanted motion on turns 1.50 mm / 2.56 deg -> 1.15 mm / 1.66 deg, on shifts
     1.02 mm / 2.67 deg -> 0.62 mm / 1.38 deg."""
-    unload_reaim_squeeze: float = 1.0
-    """IK mode, ours: fraction of its nominal squeeze (base lead) a finger keeps while it re-aims
-    (its pivot farther than ``ik_reaim_rad`` from its aim): at most one finger at a time is
-    unloaded, its base target is measured + this fraction of the nominal lead, its pivot turns
-    to the aim at ``pivot_aim_step_rad`` per step, its roller holds, and it re-engages (the
-    squeeze floor pulls the lead back) once within ``unload_reaim_done_rad``. 1: off (the
-    loaded re-aim of ``ik_reaim_rad``)."""
-    unload_reaim_done_rad: float = 0.1
-    unload_reaim_hold: bool = True
-    """While a finger re-aims unloaded, the other fingers hold (no object motion commanded)."""
-    unload_reaim_palm: bool = True
-    """The palm may be unloaded to re-aim too."""
     max_pivot_lead_rad: float = math.radians(20.0)
     """IK mode: pivot targets accumulate like base and roller targets, within this of the measurement."""
 

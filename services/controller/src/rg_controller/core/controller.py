@@ -69,8 +69,6 @@ class ControllerState:
     (clipped to ``max_*_lead``); the squeeze regulation pulls the lead back toward it."""
     lost_run: np.ndarray | None = None
     """Per finger: consecutive steps with a raw contact loss (flag or geometry)."""
-    unloading: int = -1
-    """The finger re-aiming unloaded (``unload_reaim_squeeze``), -1: none."""
 
     @property
     def steps(self) -> int:
@@ -226,43 +224,29 @@ def step(
 
     # aim (ties broken by the modelled pivot drag), turning no faster than the rolling needs
     drag_help = np.sum(aim_roll.pivot_drag(kin, p_c) * v_c, axis=1)
-    pivot_goal, aimed = aim_roll.aim_pivot(kin, v_r, config, drag_help)
+    pivot_goal, _ = aim_roll.aim_pivot(kin, v_r, config, drag_help)
     pivot_cmd = aim_roll.limit_pivot(kin.pivot, pivot_goal, aim_roll.pivot_rate_limit(config, beta))
     pivot_cmd = np.clip(pivot_cmd, hand.JOINT_LOWER[PIVOT_IDX], hand.JOINT_UPPER[PIVOT_IDX])
     pivot_cmd = np.where(lost, kin.pivot, pivot_cmd)
 
     base_limit = np.where(IS_PALM, config.max_palm_step_m, config.max_base_step_rad)
     prev = state.targets if state.targets is not None and np.all(np.isfinite(state.targets)) else q
-    reachable_goal = np.clip(pivot_goal, hand.JOINT_LOWER[PIVOT_IDX], hand.JOINT_UPPER[PIVOT_IDX])
     stalled = tracker.steps - 1 - tracker.best_step >= config.ik_reaim_stall_steps
-    unloading = _unloading_finger(config, state.unloading, np.abs(reachable_goal - kin.pivot), aimed & stalled)
-    unloaded = np.arange(N_FINGERS) == unloading
-    lost = lost & ~unloaded  # an unloaded finger may read as lost: it is not closed on the object
     if config.contact_ik:
         # contact-point IK (ours): base, pivot drag and roller spin together produce v_c; the
         # aim enters as a soft preference on the pivot increment
         pref = (pivot_cmd - kin.pivot) * config.ik_aim_weight
         damping = None
-        if config.ik_reaim_rad > 0:  # far from its aim the pivot re-aims; base and spin take its drag
+        if config.ik_reaim_rad > 0:  # far from its aim, once stalled, the pivot re-aims; base and spin take its drag
             far = (np.abs(pivot_goal - kin.pivot) > config.ik_reaim_rad) & stalled
             damping = np.where(far, config.ik_reaim_damping_m, config.ik_pivot_damping_m)
-        if unloading >= 0 and config.unload_reaim_hold:  # the others hold while one finger re-aims
-            v_ik, pref = np.zeros_like(v_c), np.zeros_like(pref)
-        else:
-            v_ik = v_c
-        d_base, d_pivot, d_roller = aim_roll.contact_ik(kin, p_c, v_ik, pref, config, damping, n_c,
-                                                        dtheta if v_ik is v_c else np.zeros(3))
-        # the unloaded finger: pivot to its aim at the aim rate, roller held (its base below)
-        d_pivot = np.where(unloaded, np.clip(reachable_goal - prev[PIVOT_IDX], -config.pivot_step_limit_rad,
-                                             config.pivot_step_limit_rad), d_pivot)
-        d_base, d_roller = np.where(unloaded, 0.0, d_base), np.where(unloaded, 0.0, d_roller)
+        d_base, d_pivot, d_roller = aim_roll.contact_ik(kin, p_c, v_c, pref, config, damping, n_c, dtheta)
         r_eff = np.linalg.norm(cross(kin.roller_axis, p_c - kin.roller_centre), axis=-1)
         ratio = np.maximum.reduce([np.abs(d_base) / base_limit, np.abs(d_roller) / config.max_roller_step_rad,
                                    np.abs(d_pivot) / config.pivot_step_limit_rad])
-        ratio = np.where(lost | unloaded, 0.0, ratio)
+        ratio = np.where(lost, 0.0, ratio)
         scale = 1.0 / max(1.0, float(np.max(ratio)))
-        d_base, d_roller = d_base * scale, d_roller * scale
-        d_pivot = np.where(unloaded, d_pivot, d_pivot * scale)
+        d_base, d_roller, d_pivot = d_base * scale, d_roller * scale, d_pivot * scale
         pivot_cmd = _clamp_lead(prev[PIVOT_IDX], np.where(lost, 0.0, d_pivot), kin.pivot, config.max_pivot_lead_rad)
         pivot_cmd = np.clip(pivot_cmd, hand.JOINT_LOWER[PIVOT_IDX], hand.JOINT_UPPER[PIVOT_IDX])
     else:
@@ -292,7 +276,6 @@ def step(
         pull = np.where(pull * closing > 0, pull, 0.0)  # only a squeeze below the nominal is pulled back
     d_base = d_base + leak * pull
     base_cmd = _clamp_lead(prev[BASE_IDX], d_base, kin.base, base_lead)
-    base_cmd = np.where(unloaded, kin.base + config.unload_reaim_squeeze * lead_ref, base_cmd)
     roller_cmd = _clamp_lead(prev[ROLLER_IDX], d_roller, kin.roller, config.max_roller_lead_rad)
 
     targets = np.empty(hand.N_JOINTS)
@@ -306,22 +289,8 @@ def step(
     if not (np.all(np.isfinite(targets)) and _info_finite(info)):
         return _hold(q, state, tracker, "internal non-finite value", e_p, e_q)
     new_state = ControllerState(targets=targets, tracker=tracker, sphere_offset_obj_m=offset, sphere_radius_m=radius_ref,
-                                base_lead_ref=lead_ref, lost_run=lost_run, unloading=unloading)
+                                base_lead_ref=lead_ref, lost_run=lost_run)
     return targets, new_state, info
-
-
-def _unloading_finger(config: ControllerConfig, current: int, aim_gap: np.ndarray, aimed: np.ndarray) -> int:
-    """The finger that re-aims unloaded this step (-1: none): the current one until its pivot is
-    within ``unload_reaim_done_rad`` of its aim, else the one farthest from
-    its aim beyond ``ik_reaim_rad``."""
-    if not (config.contact_ik and config.unload_reaim_squeeze < 1.0 and config.ik_reaim_rad > 0):
-        return -1
-    if current >= 0 and aimed[current] and aim_gap[current] > config.unload_reaim_done_rad:
-        return current
-    candidate = (aim_gap > config.ik_reaim_rad) & aimed
-    if not config.unload_reaim_palm:
-        candidate &= ~IS_PALM
-    return int(np.argmax(np.where(candidate, aim_gap, -1.0))) if np.any(candidate) else -1
 
 
 def _clamp_lead(previous: np.ndarray, increment: np.ndarray, measured: np.ndarray, lead: np.ndarray | float) -> np.ndarray:
