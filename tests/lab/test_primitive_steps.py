@@ -35,10 +35,11 @@ def test_unwanted_motion_closed_forms():
 @pytest.mark.slow
 def test_primitive_steps_in_the_sim():
     """One feasible start per object, an 11-degree turn and a 6 mm shift from it: 12 episodes.
-    With seed 7 the controller reaches 10 of them (the turns of cube_w_opening and the mug are
-    stuck; the previous controller, sphere model without the IK, reached 9 of 12 on the same
-    episodes when this test was written). Deterministic sim: a regression that costs one more
-    episode fails the test, as does median unwanted motion above the issue's targets."""
+    With seed 7 the controller reaches 11 of them (the mug's turn is stuck; the round-1
+    controller of issue 13, without the stall-gated re-aim and the IK's torsion row, reached 10,
+    the cube_w_opening turn being stuck too; the sphere model without the IK reached 9).
+    Deterministic sim: a regression that costs one more episode fails the test, as does median
+    unwanted motion above the issue's targets."""
     rows = []
     for obj in ps.OBJECTS:
         (case,) = ps.draw_cases(obj, 1, SEED, math.radians(11), 0.006)
@@ -46,7 +47,7 @@ def test_primitive_steps_in_the_sim():
             row = ps.run_case(case, kind, {}, math.radians(11), 0.006)
             assert row["grasp_ok"] and row["healthy"]
             rows.append(row)
-    assert sum(r["success"] for r in rows) >= 10, [(r["key"], r["termination"]) for r in rows]
+    assert sum(r["success"] for r in rows) >= 11, [(r["key"], r["termination"]) for r in rows]
     assert np.median([r["unwanted_mm"] for r in rows]) < 2.0
     assert np.median([r["unwanted_deg"] for r in rows]) < 3.0
 
