@@ -134,3 +134,65 @@ def test_base_increment_produces_the_projected_contact_displacement():
         q1[BASES] += d_base
         moved = material_displacement(q, q1, p_c)  # finite difference of the kinematics
         np.testing.assert_allclose(moved, alpha[:, None] * u_b, atol=1e-3 * 1e-5)
+
+
+def test_torsion_row_matches_the_finger_spin_about_the_normal_to_the_object_s():
+    """With ``ik_twist_weight_m`` the IK's increments also make each finger's angular velocity
+    about its contact normal, (z1.n, z2.n, a.n) . (base, pivot, roller), closer to the object's
+    dtheta.n (also when no twist is asked for: a pivot preference then twists the object less),
+    and with the weight 0 the solution is the plain damped IK."""
+    from dataclasses import replace
+
+    from rg_controller.core import ControllerConfig
+    from rg_controller.core.aim_roll import contact_ik
+    from rg_controller.core.kinematics import IS_PALM
+    from rg_controller.core.vec import dot
+
+    rng = np.random.default_rng(13)
+    kin = forward_kinematics(nominal_joints())
+    n = -kin.pivot_axis + 0.3 * rng.normal(size=(4, 3))
+    n /= np.linalg.norm(n, axis=1, keepdims=True)
+    p_c = kin.roller_centre - hand.ROLLER_RADIUS_M * n
+    v_c = 1e-4 * rng.normal(size=(4, 3))
+    pref = np.full(4, 0.02)
+    dtheta = np.array([0.0, 0.0, 0.003])
+    off = ControllerConfig(ik_twist_weight_m=0.0)
+    on = replace(off, ik_twist_weight_m=0.005)
+
+    def spin_error(cfg, twist):
+        b, p, r = contact_ik(kin, p_c, v_c, pref, cfg, None, -n, twist)
+        spin = np.where(IS_PALM, 0.0, dot(kin.base_axis, -n)) * b + dot(kin.pivot_axis, -n) * p + dot(kin.roller_axis, -n) * r
+        return np.abs(spin - dot(np.broadcast_to(twist, n.shape), -n)), p
+
+    e_off, _ = spin_error(off, dtheta)
+    e_on, _ = spin_error(on, dtheta)
+    assert np.all(e_on <= e_off + 1e-12) and np.sum(e_on) < 0.8 * np.sum(e_off)
+    still_off, _ = spin_error(off, np.zeros(3))
+    still_on, _ = spin_error(on, np.zeros(3))  # no twist asked: the pivot's twist is held down
+    assert np.sum(still_on) < 0.8 * np.sum(still_off)
+    plain = contact_ik(kin, p_c, v_c, pref, off)
+    assert np.allclose(plain, contact_ik(kin, p_c, v_c, pref, off, None, -n, dtheta))
+
+
+def test_the_far_pivot_re_aim_waits_for_a_stall():
+    """Before ``ik_reaim_stall_steps`` steps without progress the step is the one without the
+    re-aim (``ik_reaim_rad = 0``); with the gate at 0 it re-aims from the first step."""
+    from rg_common.contact_geometry import BoxShape
+    from rg_common.geometry import Pose, quat_from_axis_angle
+
+    from rg_controller.core import ControllerConfig, init_state, step
+
+    q = nominal_joints()
+    shape = BoxShape.of([[0, 0, 0]], [[0.03, 0.03, 0.03]], [0.004])
+    pose = Pose.identity()
+    goal = Pose.of([0.0, 0.01, 0.0], quat_from_axis_angle([1.0, 0.0, 0.0], 0.3))
+    gated = ControllerConfig(ik_reaim_stall_steps=50)
+    outs = {}
+    for name, cfg in {"gated": gated, "off": ControllerConfig(ik_reaim_rad=0.0), "always": ControllerConfig(ik_reaim_stall_steps=0)}.items():
+        state = init_state(q)
+        for _ in range(3):
+            targets, state, info = step(cfg, q, pose, goal, state, shape=shape)
+        outs[name] = targets
+    assert np.allclose(outs["gated"], outs["off"])
+    assert np.abs(info.pivot_goal - forward_kinematics(q).pivot).max() > gated.ik_reaim_rad  # a far pivot
+    assert not np.allclose(outs["always"], outs["off"])
