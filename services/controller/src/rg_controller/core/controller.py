@@ -69,7 +69,6 @@ class ControllerState:
     (clipped to ``max_*_lead``); the squeeze regulation pulls the lead back toward it."""
     lost_run: np.ndarray | None = None
     """Per finger: consecutive steps with a raw contact loss (flag or geometry)."""
-    """Per finger: consecutive steps with a raw contact loss (flag or geometry)."""
 
     @property
     def steps(self) -> int:
@@ -232,15 +231,16 @@ def step(
 
     base_limit = np.where(IS_PALM, config.max_palm_step_m, config.max_base_step_rad)
     prev = state.targets if state.targets is not None and np.all(np.isfinite(state.targets)) else q
+    stalled = tracker.steps - 1 - tracker.best_step >= config.ik_reaim_stall_steps
     if config.contact_ik:
         # contact-point IK (ours): base, pivot drag and roller spin together produce v_c; the
         # aim enters as a soft preference on the pivot increment
         pref = (pivot_cmd - kin.pivot) * config.ik_aim_weight
         damping = None
-        if config.ik_reaim_rad > 0:  # far from its aim the pivot re-aims; base and spin take its drag
-            far = np.abs(pivot_goal - kin.pivot) > config.ik_reaim_rad
+        if config.ik_reaim_rad > 0:  # far from its aim, once stalled, the pivot re-aims; base and spin take its drag
+            far = (np.abs(pivot_goal - kin.pivot) > config.ik_reaim_rad) & stalled
             damping = np.where(far, config.ik_reaim_damping_m, config.ik_pivot_damping_m)
-        d_base, d_pivot, d_roller = aim_roll.contact_ik(kin, p_c, v_c, pref, config, damping)
+        d_base, d_pivot, d_roller = aim_roll.contact_ik(kin, p_c, v_c, pref, config, damping, n_c, dtheta)
         r_eff = np.linalg.norm(cross(kin.roller_axis, p_c - kin.roller_centre), axis=-1)
         ratio = np.maximum.reduce([np.abs(d_base) / base_limit, np.abs(d_roller) / config.max_roller_step_rad,
                                    np.abs(d_pivot) / config.pivot_step_limit_rad])
