@@ -6,11 +6,15 @@ reorientation of the cube about z (identity -> 90 deg about z, same position), o
 (or `--parallel K` at once), each with its own seed, and prints the client-side answer time
 (query sent -> reply decoded: queueing, planning, both Zenoh hops) and the planner's own
 `planning_time_s`: median, p95, min, max, plus how many paths were found and their length.
+With one query in flight it also reports the planner process's CPU time per query (user +
+system, from /proc), which a loaded machine does not inflate as it does wall time.
+`--json PATH` also writes them (with the machine's load average before and after) to PATH.
 """
 
 from __future__ import annotations
 
 import argparse
+import json
 import math
 import os
 import shlex
@@ -64,6 +68,14 @@ def wait_serving(s: zenoh.Session, key: str, proc: subprocess.Popen) -> None:
     raise SystemExit("the planner did not come up")
 
 
+def cpu_seconds(pid: int) -> float:
+    """User + system CPU time of a process so far (Linux ``/proc``): what a query cost the
+    planner whatever else the machine runs (its wall time grows with the load, this does not)."""
+    with open(f"/proc/{pid}/stat") as f:
+        fields = f.read().rsplit(")", 1)[1].split()
+    return (int(fields[11]) + int(fields[12])) / os.sysconf("SC_CLK_TCK")
+
+
 def stats(xs: list[float]) -> str:
     a = np.asarray(xs) * 1e3
     return (f"median {np.median(a):8.2f} ms   p95 {np.percentile(a, 95):8.2f} ms   "
@@ -78,7 +90,10 @@ def main(argv: list[str] | None = None) -> int:
     p.add_argument("--warmup", type=int, default=3, help="unmeasured queries first (default: %(default)s)")
     p.add_argument("--parallel", type=int, default=1, help="queries in flight at once (default: %(default)s)")
     p.add_argument("--service-args", default="", help="more rg-planner flags, e.g. --service-args='--workers 4 --no-robust' (mind the =)")
+    p.add_argument("--json", metavar="PATH", help="also write the numbers to this JSON file")
+    p.add_argument("--label", default="", help="a name for this run in the JSON (e.g. before/after)")
     args = p.parse_args(argv)
+    load_before = os.getloadavg()
 
     port = free_port()
     ep = f"tcp/127.0.0.1:{port}"
@@ -93,11 +108,12 @@ def main(argv: list[str] | None = None) -> int:
             wait_serving(client, key, proc)
             for i in range(args.warmup):
                 collect(client.get(key, payload=request(10_000 + i), timeout=QUERY_TIMEOUT_S))
-            answer_s, planning_s, edges, found = [], [], [], 0
+            answer_s, planning_s, cpu_s, edges, found = [], [], [], [], 0
             seed = 0
             while seed < args.queries:
                 batch = range(seed, min(seed + args.parallel, args.queries))
                 t0 = time.perf_counter()
+                c0 = cpu_seconds(proc.pid)
                 pending = [(time.perf_counter(), client.get(key, payload=request(s), timeout=QUERY_TIMEOUT_S)) for s in batch]
                 for t_sent, h in pending:
                     reply = collect(h)
@@ -107,6 +123,8 @@ def main(argv: list[str] | None = None) -> int:
                         if reply["found"]:
                             found += 1
                             edges.append(len(reply["waypoints"]) - 1)
+                if args.parallel == 1:
+                    cpu_s.append(cpu_seconds(proc.pid) - c0)
                 seed += len(batch)
         finally:
             if proc.poll() is None:
@@ -125,8 +143,23 @@ def main(argv: list[str] | None = None) -> int:
     print(f"  answer time (client) : {stats(answer_s)}")
     if planning_s:
         print(f"  planning_time_s      : {stats(planning_s)}")
+    if cpu_s:
+        print(f"  planner CPU time     : {stats(cpu_s)}   (clock ticks of {1e3 / os.sysconf('SC_CLK_TCK'):.0f} ms)")
     print(f"  found {found}/{args.queries}" + (f", edges median {np.median(edges):.0f} (min {min(edges)}, max {max(edges)})"
                                              if edges else ""))
+    if args.json:
+        def summary(xs: list[float]) -> dict:
+            a = np.asarray(xs)
+            return {"median_s": float(np.median(a)), "p95_s": float(np.percentile(a, 95)),
+                    "min_s": float(a.min()), "max_s": float(a.max())} if a.size else {}
+        with open(args.json, "w") as f:
+            json.dump({"label": args.label, "scorer": args.scorer, "queries": args.queries,
+                       "parallel": args.parallel, "service_args": args.service_args,
+                       "answer": summary(answer_s), "planning_time": summary(planning_s),
+                       "planner_cpu": summary(cpu_s),
+                       "found": found, "edges_median": float(np.median(edges)) if edges else None,
+                       "loadavg_before": load_before, "loadavg_after": os.getloadavg(),
+                       "cpus": os.cpu_count()}, f, indent=1)
     return 0 if found == args.queries else 1
 
 

@@ -124,8 +124,9 @@ def test_timeout_on_the_injected_clock():
 def test_scorer_calls_per_iteration_bounded_by_directions_plus_one():
     start, goal = Pose.identity(), Pose.of((0.01, -0.01, 0.0), quat_from_axis_angle([1, 1, 0], math.radians(170)))
     scorer = ThresholdScorer(math.radians(25.0), 0.007)  # hard: many iterations
-    for batch, bound in ((False, len(FAST.directions) + 1), (True, 2)):
-        cfg = dataclasses.replace(FAST, batch_directions=batch)
+    n_dir = len(FAST.directions)
+    for batch, first, bound in ((False, None, n_dir + 1), (True, None, 2), (False, 4, 2 * n_dir + 1), (True, 4, 3)):
+        cfg = dataclasses.replace(FAST, batch_directions=batch, first_steps=first)
         previous = 0
         for k in range(1, 41):  # the K = k run is a prefix of the K = k + 1 run (same seed)
             r = plan(start, goal, scorer, None, dataclasses.replace(cfg, max_iterations=k), seed=2)
@@ -135,7 +136,7 @@ def test_scorer_calls_per_iteration_bounded_by_directions_plus_one():
     for i, (s, g) in enumerate(random_queries(8, seed=3, min_rot_rad=1.0, max_rot_rad=3.0)):
         rec = RecordingScorer(REACH)
         r = plan(s, g, rec, None, FAST, seed=i)
-        assert len(rec.batches) == r.scorer_calls <= (len(FAST.directions) + 1) * r.iterations
+        assert len(rec.batches) == r.scorer_calls <= 3 * r.iterations  # batched, first_steps: 3 calls at most
         assert sum(rec.batches) == r.pairs_scored
 
 
@@ -173,7 +174,62 @@ def test_robust_scores_rank_but_never_exceed_nominal():
     assert r.edge_scores != r.nominal_edge_scores  # the perturbations do lower some scores
     off = plan(start, goal, SmoothScorer(), None, dataclasses.replace(cfg, robust_copies=0), seed=0)
     assert off.edge_scores == off.nominal_edge_scores
-    assert r.scorer_calls == off.scorer_calls + sum(s.found for s in r.restarts)  # one batch per path
+    full = plan(start, goal, SmoothScorer(), None, dataclasses.replace(cfg, robust_pruning=False), seed=0)
+    assert full.scorer_calls == off.scorer_calls + sum(s.found for s in full.restarts)  # one batch per path
+    assert (full.waypoints, full.edge_scores) == (r.waypoints, r.edge_scores)
+
+
+REFERENCE = dict(batch_directions=False, first_steps=None, reuse_scores=False, robust_pruning=False)
+"""Algorithm 1 scored the plain way: every step of every direction, one call per direction, no
+memory of pairs, every robustness copy scored."""
+
+
+@pytest.mark.parametrize("scorer", [SmoothScorer(), ThresholdScorer()], ids=["smooth", "threshold"])
+def test_scoring_shortcuts_change_pairs_not_results(scorer):
+    """batch_directions, first_steps, reuse_scores and robust_pruning (issue 20's speed-ups) give
+    the plain scoring's paths, scores, trees and restart choice, with fewer pairs scored."""
+    cfg = dataclasses.replace(FAST, restarts=4, robust_copies=6)
+    queries = [cube_quarter_turn()] + random_queries(5, seed=21, min_rot_rad=0.4, max_rot_rad=2.8)
+    fewer = 0
+    for i, (start, goal) in enumerate(queries):
+        fast = plan(start, goal, scorer, None, cfg, seed=i)
+        ref = plan(start, goal, scorer, None, dataclasses.replace(cfg, **REFERENCE), seed=i)
+        assert fast.found == ref.found and fast.best_restart == ref.best_restart, i
+        assert rows(fast.waypoints).tolist() == rows(ref.waypoints).tolist(), i
+        assert fast.edge_scores == ref.edge_scores and fast.nominal_edge_scores == ref.nominal_edge_scores, i
+        assert (fast.iterations, fast.nodes) == (ref.iterations, ref.nodes), i
+        for a, b in zip(fast.traces, ref.traces):
+            np.testing.assert_array_equal(a.poses, b.poses)
+            np.testing.assert_array_equal(a.parents, b.parents)
+        assert fast.pairs_scored <= ref.pairs_scored, i
+        fewer += fast.pairs_scored < ref.pairs_scored
+    assert fewer >= len(queries) // 2  # the shortcuts do save pairs
+
+
+def test_repeated_pairs_are_scored_once():
+    """reuse_scores: the restarts share a root, so the same pairs come again; each reaches the
+    scorer once per query, and only the pairs the scorer saw are counted."""
+    start, goal = cube_quarter_turn()
+    cfg = dataclasses.replace(FAST, restarts=5)
+    seen: list[bytes] = []
+
+    class Unique(RecordingScorer):
+        def score(self, cloud, starts, goals):
+            seen.extend(np.hstack([starts, goals]).tobytes() for starts, goals in [(s[None], g[None]) for s, g in zip(starts, goals)])
+            return super().score(cloud, starts, goals)
+
+    rec = Unique(REACH)
+    r = plan(start, goal, rec, None, cfg, seed=3)
+    assert len(seen) == len(set(seen)) == r.pairs_scored == sum(rec.batches)
+    again = plan(start, goal, REACH, None, dataclasses.replace(cfg, reuse_scores=False), seed=3)
+    assert again.pairs_scored > r.pairs_scored and rows(again.waypoints).tolist() == rows(r.waypoints).tolist()
+
+
+def test_first_steps_must_be_positive():
+    for bad in (0, -2, 1.5):
+        with pytest.raises(ValueError):
+            PlannerConfig(first_steps=bad)
+    assert PlannerConfig(first_steps=None).first_steps is None
 
 
 def test_trace_is_a_star_tree_rooted_at_the_start():

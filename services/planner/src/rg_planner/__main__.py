@@ -7,7 +7,7 @@ import sys
 from rg_common.runtime import configure_logging, run_service, service_arg_parser
 
 from .app import PlannerApp, add_args, provider_from_args, service_config_from_args
-from .scoring import ProviderError
+from .scoring import SOURCE_LEARNED, ProviderError
 
 EXIT_NO_SCORER = 3
 """Exit code when the scorer cannot be set up (e.g. no trained model shipped)."""
@@ -22,6 +22,13 @@ def main(argv: list[str] | None = None) -> int:
     except ValueError as e:
         p.error(str(e))
     configure_logging("planner", args.log_level)
+    if args.scorer == SOURCE_LEARNED:
+        from .learn.model import configure_inference
+
+        try:
+            configure_inference(args.torch_threads)
+        except ValueError as e:
+            p.error(str(e))
     # the scorer first: a missing model fails here, before any Zenoh session is opened
     try:
         provider = provider_from_args(args)

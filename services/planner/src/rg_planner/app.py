@@ -233,8 +233,10 @@ def add_args(p: argparse.ArgumentParser) -> None:
                    help=f"rank found paths by edge scores over {ROBUST_COPIES_ON} perturbed copies (default: on)")
     g.add_argument("--threshold", type=float, default=PlannerConfig().threshold,
                    help="an edge is reachable when its score is above this (default: %(default)s)")
-    g.add_argument("--batch-directions", action="store_true",
-                   help="score all expansion directions in one classifier call (same result, fewer calls)")
+    g.add_argument("--batch-directions", action=argparse.BooleanOptionalAction, default=PlannerConfig().batch_directions,
+                   help="score all expansion directions in one classifier call (same result, fewer calls; default: on)")
+    g.add_argument("--torch-threads", type=int, default=1,
+                   help="torch intra-op threads for the learned scorer (denormals are flushed too; default: %(default)s)")
     g.add_argument("--max-timeout-s", type=float, default=DEFAULT_MAX_TIMEOUT_S,
                    help="refuse requests whose timeout_s exceeds this (default: %(default)s s)")
     g.add_argument("--trace-max-nodes", type=int, default=DEFAULT_TRACE_MAX_NODES,

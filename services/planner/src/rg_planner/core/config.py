@@ -66,9 +66,26 @@ class PlannerConfig:
     """When the candidate is the goal and its nearest node was already expanded toward the goal,
     skip the (identical) expansion. Same outcome as Algorithm 1 with a deterministic classifier,
     minus duplicate nodes and wasted calls (their code does this too)."""
-    batch_directions: bool = False
+    batch_directions: bool = True
     """Score the steps of all directions in one classifier call (2 calls per iteration instead of
-    len(directions) + 1). Same result; more pairs scored, fewer calls."""
+    len(directions) + 1). Same result, the same pairs, fewer calls (on by default since issue 20:
+    a call costs ~0.3 ms of overhead)."""
+    first_steps: int | None = 4
+    """Score the first this-many steps of every direction first, the rest of a direction only
+    when those all passed (an expansion stops at a direction's first failure, so the steps
+    after it are never used). Same tree and path; 22 % fewer pairs on the 90 degree cube query
+    (305 -> 237 with k = 4; k = 1, 2, 3, 5, 6, 8 gave 305, 300, 242, 241, 252, 274), at most
+    one more call per iteration. None: all steps at once (at most ``len(directions) + 1`` calls
+    per iteration, 2 with ``batch_directions``)."""
+    reuse_scores: bool = True
+    """Within one query, a pair asked again (bit-identical poses, e.g. every restart's first
+    expansion toward the goal from the common root) is answered from memory. Same result with a
+    deterministic scorer; ~16 % fewer pairs on the 90 degree cube query."""
+    robust_pruning: bool = True
+    """Score robustness copies only as far as the ranking needs: a path whose (robust) minimum
+    already lies below the best path's robust minimum cannot win and is not scored further (see
+    ``rrt._rank_restarts``). Same winner and the same scores for it; the losers' ``RestartStats.
+    min_edge_score`` is then an upper bound. False: every found path's copies in full."""
     restarts: int = 10
     """Independent trees per query (seeds spawned from the query seed); the found path with the
     highest minimum edge score wins, ties broken by fewer edges, then the earlier restart
@@ -109,6 +126,8 @@ class PlannerConfig:
         count("max_iterations", 1)
         count("restarts", 1)
         count("robust_copies", 0)
+        if self.first_steps is not None:
+            count("first_steps", 1)
         if self.max_path_edges is not None:
             count("max_path_edges", 1)
         if not (math.isfinite(self.goal_tolerance) and self.goal_tolerance >= 0):

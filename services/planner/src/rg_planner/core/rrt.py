@@ -100,8 +100,13 @@ class RestartStats:
     pairs_scored: int
     edges: int
     min_edge_score: float
-    """Minimum ranking score (robust when robust_copies > 0) of the found path; NaN if none."""
+    """Minimum ranking score (robust when robust_copies > 0) of the found path; NaN if none. Where
+    ``robust_pruned``, an upper bound of it that is already below the winner's."""
     timed_out: bool
+    robust_pruned: bool = False
+    """The robust scoring of this path stopped early (``PlannerConfig.robust_pruning``): it
+    could not win. ``scorer_calls``/``pairs_scored`` count the search only; the robustness calls
+    are in the totals of :class:`PlanResult`."""
 
 
 @dataclass(frozen=True)
@@ -143,15 +148,22 @@ def _pose_row(p: Pose) -> np.ndarray:
 
 
 class _CountingScorer:
-    """Calls the scorer with validated batches and counts calls and pairs."""
+    """Calls the scorer with validated batches and counts calls and pairs.
 
-    def __init__(self, scorer: Scorer, cloud: Any) -> None:
+    With ``reuse`` (``PlannerConfig.reuse_scores``) every pair's score is kept for the query and
+    a pair asked again (bit-identical poses) is answered from memory, without a call when the
+    whole batch is known: e.g. every restart's first expansion toward the goal from the common
+    root asks the same pairs (16 % of a 90 degree cube query's pairs). ``calls`` and ``pairs``
+    count what reached the scorer."""
+
+    def __init__(self, scorer: Scorer, cloud: Any, reuse: bool = False) -> None:
         self._scorer = scorer
         self._cloud = cloud
+        self._memo: dict[bytes, float] | None = {} if reuse else None
         self.calls = 0
         self.pairs = 0
 
-    def __call__(self, starts: np.ndarray, goals: np.ndarray) -> np.ndarray:
+    def _call(self, starts: np.ndarray, goals: np.ndarray) -> np.ndarray:
         n = starts.shape[0]
         self.calls += 1
         self.pairs += n
@@ -160,6 +172,28 @@ class _CountingScorer:
             raise ValueError(f"scorer returned {out.shape} scores for {n} pairs")
         if not np.all(np.isfinite(out)):
             raise ValueError("scorer returned non-finite scores")
+        return out
+
+    def __call__(self, starts: np.ndarray, goals: np.ndarray) -> np.ndarray:
+        if self._memo is None:
+            return self._call(starts, goals)
+        memo = self._memo
+        pairs = np.ascontiguousarray(np.hstack([starts, goals]), dtype=float)
+        keys = [row.tobytes() for row in pairs]
+        out = np.empty(len(keys))
+        todo: dict[bytes, list[int]] = {}
+        for i, key in enumerate(keys):
+            hit = memo.get(key)
+            if hit is None:
+                todo.setdefault(key, []).append(i)
+            else:
+                out[i] = hit
+        if todo:
+            first = [rows[0] for rows in todo.values()]
+            fresh = self._call(starts[first], goals[first])
+            for (key, rows), value in zip(todo.items(), fresh):
+                memo[key] = float(value)
+                out[rows] = value
         return out
 
 
@@ -253,6 +287,40 @@ def _direction_steps(near: np.ndarray, cand: np.ndarray, direction: str, cfg: Pl
     return out
 
 
+def _score_batch(near: np.ndarray, parts: list[np.ndarray], score: _CountingScorer, batch: bool) -> list[np.ndarray]:
+    """Scores of ``near -> p`` for the poses of every part: one call (``batch``) or one per part."""
+    if not batch:
+        return [score(np.broadcast_to(near, s.shape).copy(), s) for s in parts]
+    flat = np.vstack(parts)
+    flat_scores = score(np.broadcast_to(near, flat.shape).copy(), flat)
+    bounds = np.cumsum([0] + [s.shape[0] for s in parts])
+    return [flat_scores[a:b] for a, b in itertools.pairwise(bounds)]
+
+
+def _score_steps(near: np.ndarray, steps: list[np.ndarray], score: _CountingScorer, cfg: PlannerConfig) -> list[np.ndarray]:
+    """The scores of each direction's steps as far as the expansion needs them: with
+    ``cfg.first_steps = k`` the first ``k`` steps of every direction are scored first and the
+    rest only for directions whose first ``k`` all passed (the rest of a direction that already
+    failed would be cut anyway); unscored steps are NaN, which :func:`_cut` counts as a failure
+    after the real first failure. Same cuts as scoring everything; fewer pairs, one call more
+    where a direction passes its first ``k``."""
+    k = cfg.first_steps
+    if k is None or all(s.shape[0] <= k for s in steps):
+        return _score_batch(near, steps, score, cfg.batch_directions)
+    out = [np.full(s.shape[0], math.nan) for s in steps]
+    head = _score_batch(near, [s[:k] for s in steps], score, cfg.batch_directions)
+    more: list[int] = []
+    for i, (s, sc) in enumerate(zip(steps, head)):
+        out[i][: sc.shape[0]] = sc
+        if s.shape[0] > k and bool(np.all(sc > cfg.threshold)):
+            more.append(i)
+    if more:
+        tail = _score_batch(near, [steps[i][k:] for i in more], score, cfg.batch_directions)
+        for i, sc in zip(more, tail):
+            out[i][k:] = sc
+    return out
+
+
 def _cut(scores: np.ndarray, threshold: float) -> int:
     """Number of leading steps that are reachable (the expansion stops at the first failure)."""
     bad = np.flatnonzero(~(scores > threshold))
@@ -330,13 +398,7 @@ def _search(start: np.ndarray, goal: np.ndarray, score: _CountingScorer, cfg: Pl
         steps = [s for s in steps if s.shape[0]]
         if not steps:
             continue
-        if cfg.batch_directions:
-            flat = np.vstack(steps)
-            flat_scores = score(np.broadcast_to(near, flat.shape).copy(), flat)
-            bounds = np.cumsum([0] + [s.shape[0] for s in steps])
-            step_scores = [flat_scores[a:b] for a, b in itertools.pairwise(bounds)]
-        else:
-            step_scores = [score(np.broadcast_to(near, s.shape).copy(), s) for s in steps]
+        step_scores = _score_steps(near, steps, score, cfg)
         cuts = [_cut(sc, thr) for sc in step_scores]
         kept = [(s[:c], sc[:c]) for s, sc, c in zip(steps, step_scores, cuts)]
         new = np.vstack([p for p, _ in kept])
@@ -366,20 +428,75 @@ def _search(start: np.ndarray, goal: np.ndarray, score: _CountingScorer, cfg: Pl
     return run
 
 
-def _robust_scores(path: np.ndarray, nominal: np.ndarray, score: _CountingScorer, cfg: PlannerConfig,
-                   rng: np.random.Generator) -> np.ndarray:
-    """Per edge: min(nominal, scores of ``robust_copies`` copies with the edge's start perturbed)."""
+def _perturbed_starts(path: np.ndarray, cfg: PlannerConfig, rng: np.random.Generator) -> np.ndarray:
+    """``(edges * copies, 7)``: each edge's start pose ``robust_copies`` times, perturbed (copies of
+    edge ``e`` are rows ``e * copies .. (e + 1) * copies - 1``)."""
     n, copies = path.shape[0] - 1, cfg.robust_copies
     starts = np.repeat(path[:-1], copies, axis=0)
-    goals = np.repeat(path[1:], copies, axis=0)
     starts[:, POS] += rng.uniform(-cfg.robust_pos_m, cfg.robust_pos_m, size=(n * copies, 3))
     for r in range(n * copies):
         axis = rng.normal(size=3)
         axis /= np.linalg.norm(axis)
         dq = quat_from_rotvec(axis * rng.uniform(0.0, cfg.robust_rot_rad))
         starts[r, QUAT] = quat_mul(dq, starts[r, QUAT])
-    perturbed = score(starts, goals).reshape(n, copies)
-    return np.minimum(nominal, perturbed.min(axis=1))
+    return starts
+
+
+def _robust_scores(path: np.ndarray, nominal: np.ndarray, score: _CountingScorer, cfg: PlannerConfig,
+                   rng: np.random.Generator, below: float = -math.inf) -> tuple[np.ndarray, bool]:
+    """Per edge: min(nominal, scores of ``robust_copies`` copies with the edge's start perturbed),
+    and whether it stopped early. With ``below`` > -inf the edges are scored one call each, the
+    lowest nominal score first, and the scoring stops (``True``) as soon as the path's minimum
+    falls below ``below``: such a path can no longer win the ranking (the remaining edges keep
+    their nominal scores, so the minimum returned is an upper bound of the full one, and still
+    below ``below``). Otherwise all copies go in one call. The perturbations are drawn the same
+    either way."""
+    n, copies = path.shape[0] - 1, cfg.robust_copies
+    starts = _perturbed_starts(path, cfg, rng)
+    goals = np.repeat(path[1:], copies, axis=0)
+    if below == -math.inf:
+        perturbed = score(starts, goals).reshape(n, copies)
+        return np.minimum(nominal, perturbed.min(axis=1)), False
+    out = np.asarray(nominal, dtype=float).copy()
+    for e in np.argsort(nominal, kind="stable"):
+        rows = slice(e * copies, (e + 1) * copies)
+        out[e] = min(out[e], float(score(starts[rows], goals[rows]).min()))
+        if out.min() < below:
+            return out, True
+    return out, False
+
+
+def _rank_restarts(runs: list[_Run], seqs: list[np.random.SeedSequence], score: _CountingScorer,
+                   cfg: PlannerConfig) -> tuple[list[np.ndarray | None], list[bool]]:
+    """The ranking scores of every restart's path (None: not found) and whether its robust
+    scoring was cut short. Without ``robust_pruning`` each found path gets all its copies scored
+    (restart order). With it (same winner, same scores for the winner): paths are taken best
+    nominal minimum first, a path whose nominal minimum is already below the best robust minimum
+    so far is not scored at all, and the others stop at the first edge that puts them below it
+    (:func:`_robust_scores`); ties are scored in full, so the tie-break is unchanged."""
+    ranking: list[np.ndarray | None] = [None] * len(runs)
+    pruned = [False] * len(runs)
+    found = [i for i, r in enumerate(runs) if r.found]
+    if cfg.robust_copies == 0:
+        for i in found:
+            ranking[i] = runs[i].scores
+        return ranking, pruned
+    if not cfg.robust_pruning:
+        for i in found:
+            assert runs[i].path is not None and runs[i].scores is not None
+            ranking[i], _ = _robust_scores(runs[i].path, runs[i].scores, score, cfg, np.random.default_rng(seqs[i]))
+        return ranking, pruned
+    best = -math.inf  # the best (highest) robust minimum so far
+    for i in sorted(found, key=lambda j: _rank_key(runs[j].scores, j)):  # type: ignore[arg-type]
+        path, nominal = runs[i].path, runs[i].scores
+        assert path is not None and nominal is not None
+        if float(nominal.min()) < best:  # robust <= nominal < best: cannot win
+            ranking[i], pruned[i] = nominal, True
+            continue
+        ranking[i], pruned[i] = _robust_scores(path, nominal, score, cfg, np.random.default_rng(seqs[i]), below=best)
+        if not pruned[i]:
+            best = max(best, float(ranking[i].min()))  # type: ignore[union-attr]
+    return ranking, pruned
 
 
 def _rank_key(scores: np.ndarray, index: int) -> tuple[float, int, int]:
@@ -418,7 +535,7 @@ def plan(start: Pose, goal: Pose, scorer: Scorer, cloud: Any = None, config: Pla
         raise ValueError("start and goal must be finite poses")
     t0 = clock()
     deadline = t0 + cfg.timeout_s
-    counter = _CountingScorer(scorer, cloud)
+    counter = _CountingScorer(scorer, cloud, reuse=cfg.reuse_scores)
     if float(weighted_distance(start_row[POS], start_row[QUAT], goal_row[POS], goal_row[QUAT],
                                cfg.metric_pos_scale_m, cfg.metric_rot_scale)) <= cfg.goal_tolerance:
         # no motion: score 1 by definition (the classifier never saw such pairs; data generation
@@ -429,30 +546,29 @@ def plan(start: Pose, goal: Pose, scorer: Scorer, cloud: Any = None, config: Pla
         if direct > cfg.threshold:
             return _one_edge(start, goal, start_row, goal_row, direct, 1, float(clock() - t0))
     runs: list[_Run] = []
-    ranking: list[np.ndarray | None] = []
-    stats: list[RestartStats] = []
+    robust_seqs: list[np.random.SeedSequence] = []
+    counts: list[tuple[int, int]] = []
     for i, child in enumerate(np.random.SeedSequence(int(seed)).spawn(cfg.restarts)):
         if i > 0 and clock() >= deadline:
             break
         calls0, pairs0 = counter.calls, counter.pairs
         search_seq, robust_seq = child.spawn(2)
         run = _search(start_row, goal_row, counter, cfg, np.random.default_rng(search_seq), clock, deadline)
-        rank = None
-        if run.found:
-            assert run.path is not None and run.scores is not None
-            rank = run.scores
-            if cfg.robust_copies > 0:
-                rank = _robust_scores(run.path, run.scores, counter, cfg, np.random.default_rng(robust_seq))
         runs.append(run)
-        ranking.append(rank)
-        run_calls, run_pairs = counter.calls - calls0, counter.pairs - pairs0
+        robust_seqs.append(robust_seq)
+        counts.append((counter.calls - calls0, counter.pairs - pairs0))
+        if run.timed_out:
+            break
+    # robustness ranking after the search (found paths only; the budget does not cut it short)
+    ranking, pruned = _rank_restarts(runs, robust_seqs, counter, cfg)
+    stats: list[RestartStats] = []
+    for i, (run, rank, (run_calls, run_pairs)) in enumerate(zip(runs, ranking, counts)):
         stats.append(RestartStats(
             index=i, found=run.found, iterations=run.iterations, nodes=len(run.trace) - int(run.found),
             rejections=run.rejections, scorer_calls=run_calls, pairs_scored=run_pairs,
             edges=0 if run.path is None else run.path.shape[0] - 1,
-            min_edge_score=math.nan if rank is None else float(rank.min()), timed_out=run.timed_out))
-        if run.timed_out:
-            break
+            min_edge_score=math.nan if rank is None else float(rank.min()), timed_out=run.timed_out,
+            robust_pruned=pruned[i]))
 
     found_idx = [i for i, r in enumerate(ranking) if r is not None]
     best = min(found_idx, key=lambda i: _rank_key(ranking[i], i)) if found_idx else None

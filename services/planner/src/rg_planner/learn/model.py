@@ -311,16 +311,135 @@ def save_model(path: str | os.PathLike, model: ReachabilityNet, meta: dict[str, 
     return path
 
 
+def zero_subnormals(state_dict: dict[str, torch.Tensor]) -> int:
+    """Set subnormal float weights (|w| < float32's smallest normal, ~1.2e-38) to zero, in place;
+    returns how many. They change no score measurably (each contributes < 1e-36 to a logit) but
+    make a CPU matrix product 10-30x slower where the hardware does not flush them (the shipped
+    unified model held 8 266 in ``head.0.weight``; issue 20)."""
+    n = 0
+    for v in state_dict.values():
+        if torch.is_floating_point(v):
+            tiny = (v != 0) & (v.abs() < torch.finfo(v.dtype).tiny)
+            n += int(tiny.sum())
+            v[tiny] = 0.0
+    return n
+
+
 def load_model(path: str | os.PathLike, device: str | torch.device = "cpu") -> tuple[ReachabilityNet, dict[str, Any]]:
+    """The network (eval mode, subnormal weights zeroed: :func:`zero_subnormals`) and its meta."""
     blob = torch.load(Path(path), map_location=device, weights_only=True)
     if not isinstance(blob, dict) or blob.get("format") != MODEL_FORMAT:
         raise ValueError(f"{path} is not a {MODEL_FORMAT} file")
     if int(blob.get("format_version", -1)) > MODEL_FORMAT_VERSION:
         raise ValueError(f"{path}: model format {blob.get('format_version')} is newer than this code")
     model = ReachabilityNet(ModelConfig.from_dict(blob["config"]))
+    zero_subnormals(blob["state_dict"])
     model.load_state_dict(blob["state_dict"])
     model.to(device).eval()
     return model, dict(blob.get("meta", {}))
+
+
+# ------------------------------------------------------------------------ fast inference
+DEFAULT_INFERENCE_THREADS = 1
+"""Torch threads in the planner service: the classifier's batches are small (2..40 pairs), and on
+this 2-core machine a second torch thread fights the sim, controller and router for the cores
+(issue 20: 1 thread 1.04 -> 0.80 s with the stack running)."""
+
+
+def configure_inference(threads: int = DEFAULT_INFERENCE_THREADS) -> bool:
+    """Process-wide torch settings for the planner service: ``threads`` intra-op threads and
+    denormal floats flushed to zero (subnormal activations make a CPU matrix product 10-30x
+    slower; flushing changes no score by more than ~1e-30). Returns whether the CPU supports
+    flushing. For services only: it changes global state (the tests and lab code do not call it)."""
+    if isinstance(threads, bool) or not isinstance(threads, int) or threads < 1:
+        raise ValueError(f"torch threads must be an int >= 1, got {threads!r}")
+    torch.set_num_threads(threads)
+    return bool(torch.set_flush_denormal(True))
+
+
+class FactorisedNet:
+    """Eval-mode :class:`ReachabilityNet` probabilities computed with the first point layer
+    factorised per pose (same function, float rounding aside: scores equal to within ~1e-6).
+
+    Why only the first layer. The network sees both poses *jointly*: every point's 12 features
+    ``[R_a y_i, R_b y_i, c_a, c_b] / s`` (``y_i`` the centred cloud, ``c = X + R c0``) go through
+    a shared MLP whose first ReLU mixes the two poses, so the pooled PointNet embedding is a
+    function of the pair, not of each orientation: it cannot be cached per orientation (that
+    needs a two-branch network ``head(E(p_a), E(p_b), pose features)`` and retrained models).
+    What does separate exactly is the first layer's pre-activation (linear in the features, batch
+    norm folded)::
+
+        W f_i + b = y_i (R_a^T W_a + R_b^T W_b) / s + (c_a W_ca + c_b W_cb) / s + b
+
+    i.e. one ``3 x 64`` matrix per orientation (``R^T W``, cheap enough not to cache) and one
+    64-vector per pair, instead of building the ``(B, P, 12)`` feature tensor and a 12-wide
+    product per point. Layers 2, 3 (~98 % of the FLOPs), the pooling and the head are unchanged.
+    The folded weights are computed once and refreshed when the model's parameters change."""
+
+    def __init__(self, model: ReachabilityNet) -> None:
+        self.model = model
+        self._version: tuple[int, ...] | None = None
+
+    def _params_version(self) -> tuple[int, ...]:
+        return tuple(t._version for t in itertools.chain(self.model.parameters(), self.model.buffers()))
+
+    def _refresh(self) -> None:
+        v = self._params_version()
+        if v == self._version:
+            return
+        with torch.no_grad():
+            folded = fold_batch_norm(self.model.point_layers, self.model.point_norms)
+            w1, b1 = folded[0]  # (12, w1), (w1,)
+            w1 = w1 / INPUT_SCALE_M
+            self.w_a, self.w_b = w1[0:3].contiguous(), w1[3:6].contiguous()
+            self.w_ca, self.w_cb = w1[6:9].contiguous(), w1[9:12].contiguous()
+            self.b1 = b1.contiguous()
+            self.rest = [(w.contiguous(), b.contiguous()) for w, b in folded[1:]]
+        self._version = v
+
+    def probability(self, points: torch.Tensor, starts: torch.Tensor, goals: torch.Tensor) -> torch.Tensor:
+        """``points`` ``(P, 3)`` shared by the batch; ``starts``/``goals`` ``(B, 7)``."""
+        return torch.sigmoid(self.logits(points, starts, goals))
+
+    def logits(self, points: torch.Tensor, starts: torch.Tensor, goals: torch.Tensor) -> torch.Tensor:
+        """The network's ``forward`` (eval mode)."""
+        if self.model.training:
+            raise RuntimeError("FactorisedNet is for eval mode (call model.eval())")
+        self._refresh()
+        cfg = self.model.config
+        meanmax = cfg.pooling == "meanmax"
+        ra = quat_to_matrix_torch(starts[:, 3:7])
+        rb = quat_to_matrix_torch(goals[:, 3:7])
+        c0 = points.mean(dim=0)
+        y = points - c0
+        ca = starts[:, :3] + ra @ c0
+        cb = goals[:, :3] + rb @ c0
+        m = ra.transpose(1, 2) @ self.w_a + rb.transpose(1, 2) @ self.w_b  # (B, 3, w1)
+        const = torch.addmm(torch.addmm(self.b1, ca, self.w_ca), cb, self.w_cb)  # (B, w1)
+        b, p = starts.shape[0], points.shape[0]
+        chunk = max(1, EVAL_CHUNK_ROWS // p)
+        pooled = []
+        for i in range(0, b, chunk):
+            n = min(chunk, b - i)
+            h = torch.matmul(y, m[i:i + n]).add_(const[i:i + n, None, :]).relu_()  # (n, P, w1)
+            pools = [h.mean(dim=1)] + ([h.amax(dim=1)] if meanmax else [])
+            h = h.view(n * p, -1)
+            for w, bias in self.rest:
+                h = torch.addmm(bias, h, w).relu_()
+                hv = h.view(n, p, -1)
+                pools.append(hv.mean(dim=1))
+                if meanmax:
+                    pools.append(hv.amax(dim=1))
+            pooled.append(torch.cat(pools, dim=1))
+        z = torch.cat(pooled, dim=0)
+        if cfg.pose_features:
+            rel = rb @ ra.transpose(1, 2)
+            cos = ((rel.diagonal(dim1=1, dim2=2).sum(-1) - 1.0) / 2.0).clamp(-1.0, 1.0)
+            angle = torch.acos(cos) / math.pi
+            pose = torch.cat([starts[:, :3] / INPUT_SCALE_M, goals[:, :3] / INPUT_SCALE_M, rel.reshape(b, 9),
+                              angle[:, None]], dim=1)
+            z = torch.cat([z, pose], dim=1)
+        return self.model.head(z).squeeze(-1)
 
 
 # ------------------------------------------------------------------------ the planner's scorer
@@ -350,12 +469,16 @@ class LearnedScorer:
     """Apply the model's prior correction (``prior.py``; in ``meta`` when training recorded one)."""
     accepts_prior_object = True
     """``score`` takes ``prior_object`` (for callers that pass an array cloud of a known object)."""
+    factorised: bool = True
+    """Score with :class:`FactorisedNet` (the same network, its first layer factorised per pose;
+    ~1e-6 from ``model.probability``); False: ``model.probability``."""
     _cache: OrderedDict = field(default_factory=OrderedDict, init=False, repr=False)
 
     def __post_init__(self) -> None:
         from rg_planner.learn.prior import PriorCorrection
 
         self.model.to(self.device).eval()
+        self._fast = FactorisedNet(self.model)
         if self.batch_size < 1:
             raise ValueError("batch_size must be positive")
         self.prior = PriorCorrection.from_dict(self.meta.get("prior_correction")) if self.use_prior else None
@@ -402,7 +525,8 @@ class LearnedScorer:
         g_all = torch.as_tensor(goals, dtype=torch.float32, device=self.device)
         with torch.inference_mode():
             for i in range(0, n, self.batch_size):
-                p = self.model.probability(pts, s_all[i:i + self.batch_size], g_all[i:i + self.batch_size])
+                net = self._fast if self.factorised else self.model
+                p = net.probability(pts, s_all[i:i + self.batch_size], g_all[i:i + self.batch_size])
                 out[i:i + self.batch_size] = p.double().cpu().numpy()
         if self.prior is not None:
             out = self.prior.apply(out, self.prior.offset(prior_object or (cloud if isinstance(cloud, str) else None)))
