@@ -20,6 +20,8 @@ over processes (or over a Ray cluster: ``ray_address``, see ``ray_backend``).
 from __future__ import annotations
 
 import multiprocessing as mp
+from concurrent.futures import ProcessPoolExecutor
+from concurrent.futures.process import BrokenProcessPool
 from collections.abc import Callable, Sequence
 from dataclasses import dataclass
 
@@ -66,12 +68,25 @@ def run_episodes(specs: Sequence[EpisodeSpec], policy_factory: PolicyFactory, pr
             if progress:
                 progress(i + 1, len(specs))
         return out
+    # concurrent.futures, not multiprocessing.Pool: a worker that dies (its start-up failed, the
+    # sim crashed) breaks the executor and raises here, where Pool silently starts a replacement
+    # and waits forever for the lost task (issue 20: a datagen script without a __main__ guard
+    # stalled with "workers restarting": each spawned worker re-ran the script and died)
     ctx = mp.get_context("spawn")
-    with ctx.Pool(processes, initializer=_init_worker, initargs=(timestep_s, control_period_s, policy_factory)) as pool:
-        for i, t in enumerate(pool.imap(_run_one, specs, chunksize=max(1, len(specs) // (8 * processes)))):
-            out.append(t)
-            if progress:
-                progress(i + 1, len(specs))
+    try:
+        with ProcessPoolExecutor(processes, mp_context=ctx, initializer=_init_worker,
+                                 initargs=(timestep_s, control_period_s, policy_factory)) as pool:
+            chunk = max(1, len(specs) // (8 * processes))
+            for i, t in enumerate(pool.map(_run_one, specs, chunksize=chunk)):
+                out.append(t)
+                if progress:
+                    progress(i + 1, len(specs))
+    except BrokenProcessPool as exc:
+        raise RuntimeError(
+            f"a worker process of run_episodes died ({exc}). If this runs from a script, the script "
+            "must start its work under `if __name__ == \"__main__\":` (worker processes are spawned and "
+            "import the main module); otherwise the worker's start-up or the sim crashed (its stderr "
+            "says why)") from exc
     return out
 
 

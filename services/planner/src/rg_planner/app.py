@@ -41,7 +41,9 @@ from rg_common.latest import Latest
 from rg_common.messages import TIMEOUT_MAX_S, PlanEvent, PlanReply, PlanRequest, RollerState
 from rg_common.runtime import ServiceNode
 
+from rg_common.contact_geometry import object_shape
 from rg_planner.core import PlannerConfig, PlanResult, TreeTrace, plan
+from rg_planner.core.feasible import GraspFeasibility
 from rg_planner.scoring import (
     SOURCE_LEARNED,
     SOURCE_SYNTHETIC,
@@ -74,6 +76,10 @@ class ServiceConfig:
     publish_events: bool = True
     planner: PlannerConfig = field(default_factory=PlannerConfig)
     """Everything but max_iterations and timeout_s, which each request sets."""
+    feasible_candidates: bool = True
+    """Known objects: the RRT draws random candidates only among grasp-feasible poses
+    (``rg_planner.core.feasible``, = ``rg_common.feasibility.grasp_feasibility(...).ok``); request
+    clouds have no shape model and are planned without the test."""
 
     def __post_init__(self) -> None:
         if not (isinstance(self.workers, int) and self.workers >= 1):
@@ -161,6 +167,7 @@ class PlannerApp:
         self.provider = provider
         self.config = config if config is not None else ServiceConfig()
         self._lock = threading.Lock()
+        self._feasibility: dict[str, GraspFeasibility] = {}
         self.answered = 0
         self.found = 0
         self.event_pub = node.publisher(keys.event_plan(node.hand)) if self.config.publish_events else None
@@ -186,7 +193,9 @@ class PlannerApp:
         check_request(req, self.config.max_timeout_s)
         scoring = self.provider.for_request(req)
         cfg = replace(self.config.planner, max_iterations=req.max_iterations, timeout_s=req.timeout_s)
-        result = plan(req.start, req.goal, scoring.scorer, scoring.cloud, cfg, seed=req.seed, clock=self.clock)
+        feasible = self._feasible(req.object) if self.config.feasible_candidates and req.object is not None else None
+        result = plan(req.start, req.goal, scoring.scorer, scoring.cloud, cfg, seed=req.seed, clock=self.clock,
+                      feasible=feasible)
         if self.node.stopping:
             raise MessageError("the planner is stopping", "unavailable")
         reply = reply_of(result, scoring.model, cfg.robust_copies > 0)
@@ -199,6 +208,13 @@ class PlannerApp:
                  " (time budget ran out)" if result.timed_out else "")
         self._publish(result)
         return reply
+
+    def _feasible(self, name: str) -> GraspFeasibility:
+        with self._lock:
+            f = self._feasibility.get(name)
+            if f is None:
+                f = self._feasibility[name] = GraspFeasibility(object_shape(name))
+            return f
 
     def _publish(self, result: PlanResult) -> None:
         if self.event_pub is None:
@@ -242,6 +258,8 @@ def add_args(p: argparse.ArgumentParser) -> None:
     g.add_argument("--trace-max-nodes", type=int, default=DEFAULT_TRACE_MAX_NODES,
                    help="largest tree sent on event/planner/plan (default: %(default)s)")
     g.add_argument("--no-events", action="store_true", help="do not publish plan events")
+    g.add_argument("--feasible-candidates", action=argparse.BooleanOptionalAction, default=True,
+                   help="known objects: draw RRT candidates only among grasp-feasible poses (default: on)")
 
 
 def service_config_from_args(args: argparse.Namespace) -> ServiceConfig:
@@ -249,7 +267,8 @@ def service_config_from_args(args: argparse.Namespace) -> ServiceConfig:
     planner = replace(PlannerConfig(), restarts=args.restarts, robust_copies=ROBUST_COPIES_ON if args.robust else 0,
                       threshold=args.threshold, batch_directions=args.batch_directions)
     return ServiceConfig(workers=args.workers, max_timeout_s=args.max_timeout_s, trace_max_nodes=args.trace_max_nodes,
-                         publish_events=not args.no_events, planner=planner)
+                         publish_events=not args.no_events, planner=planner,
+                         feasible_candidates=args.feasible_candidates)
 
 
 def provider_from_args(args: argparse.Namespace) -> ScorerProvider:

@@ -2,7 +2,7 @@
 no wall clock (injected), no global RNG (seeded per call)."""
 
 from rg_planner.core.config import DIRECTIONS, PlannerConfig
-from rg_planner.core.rrt import PlanResult, RestartStats, TreeTrace, plan
+from rg_planner.core.rrt import PlanResult, RestartStats, TreeTrace, direction_steps, plan
 from rg_planner.core.scorer import ConstantScorer, Scorer, SmoothScorer, ThresholdScorer
 
 __all__ = [
@@ -15,5 +15,6 @@ __all__ = [
     "SmoothScorer",
     "ThresholdScorer",
     "TreeTrace",
+    "direction_steps",
     "plan",
 ]

@@ -5,7 +5,8 @@ One tree per restart:
     INIT(tree, p_init)
     for k in 1..K:                                   (stops early at the timeout)
         p_cand <- goal with probability P_goal, else uniform position in the workspace box and
-                  uniform orientation in SO(3)
+                  uniform orientation in SO(3) (only grasp-feasible ones when ``feasible`` is
+                  given: rejection sampling, 32 candidates per feasibility call)
         p_near <- nearest tree node to p_cand under eq. 1
         if rho(p_cand, goal) > rho(p_near, goal): with probability P_rej, continue
         for d in (weighted, rotation, translation):  targets (X_c, R_c), (X_n, R_c), (X_c, R_n)
@@ -50,10 +51,16 @@ from rg_planner.core.config import (
     DIRECTION_WEIGHTED,
     PlannerConfig,
 )
-from rg_common.quat import POS, POSE_DIM, QUAT, quat_angle_many, slerp_many, weighted_distance
+from rg_common.quat import POS, POSE_DIM, QUAT, quat_angle_many, random_quat_many, slerp_many, weighted_distance
 from rg_planner.core.scorer import Scorer
 
 Clock = Callable[[], float]
+Feasible = Callable[[np.ndarray], np.ndarray]
+"""``(n, 7)`` pose rows -> ``(n,)`` bool: poses the hand can grasp the object at (see ``feasible.py``)."""
+FEASIBLE_BATCH = 32
+"""Candidates drawn per feasibility call (the batched test costs ~0.7 ms a call + ~0.04 ms a pose)."""
+FEASIBLE_MAX_BATCHES = 20
+"""An iteration whose candidate finds no feasible pose in this many batches is spent."""
 _EPS_POS_M = 1e-12
 _EPS_ROT_RAD = 1e-9
 _STEP_COUNT_SLACK = 1e-9
@@ -258,7 +265,7 @@ class _Tree:
         return TreeTrace(poses, parents, scores, iters, depths, path)
 
 
-def _direction_steps(near: np.ndarray, cand: np.ndarray, direction: str, cfg: PlannerConfig) -> np.ndarray:
+def direction_steps(near: np.ndarray, cand: np.ndarray, direction: str, cfg: PlannerConfig) -> np.ndarray:
     """STEP(p_near, d, l) for l = 1..: fixed-size steps toward the direction's target, ``(n, 7)``."""
     if direction == DIRECTION_WEIGHTED:
         t_pos, t_quat = cand[POS], cand[QUAT]
@@ -338,8 +345,33 @@ class _Run:
     trace: TreeTrace | None = None
 
 
+class _FeasibleCandidates:
+    """Uniform candidates (position in the box, orientation on SO(3)) that ``feasible`` accepts,
+    drawn ``FEASIBLE_BATCH`` at a time (one feasibility call per batch) and handed out in order."""
+
+    def __init__(self, feasible: Feasible, half: np.ndarray, rng: np.random.Generator) -> None:
+        self._feasible, self._half, self._rng = feasible, half, rng
+        self._queue: list[np.ndarray] = []
+        self.drawn = 0
+        self.rejected = 0
+
+    def next(self) -> np.ndarray | None:
+        for _ in range(FEASIBLE_MAX_BATCHES):
+            if self._queue:
+                return self._queue.pop()
+            batch = np.hstack([self._rng.uniform(-self._half, self._half, size=(FEASIBLE_BATCH, 3)),
+                               random_quat_many(self._rng, FEASIBLE_BATCH)])
+            ok = np.asarray(self._feasible(batch), dtype=bool).reshape(-1)
+            if ok.shape != (FEASIBLE_BATCH,):
+                raise ValueError(f"feasible returned {ok.shape} answers for {FEASIBLE_BATCH} poses")
+            self.drawn += FEASIBLE_BATCH
+            self.rejected += int((~ok).sum())
+            self._queue = list(batch[ok][::-1])  # pop() hands them out in the order drawn
+        return None
+
+
 def _search(start: np.ndarray, goal: np.ndarray, score: _CountingScorer, cfg: PlannerConfig,
-            rng: np.random.Generator, clock: Clock, deadline: float) -> _Run:
+            rng: np.random.Generator, clock: Clock, deadline: float, feasible: Feasible | None = None) -> _Run:
     run = _Run()
     tree = _Tree(start)
     thr = cfg.threshold
@@ -372,6 +404,7 @@ def _search(start: np.ndarray, goal: np.ndarray, score: _CountingScorer, cfg: Pl
         return cfg.max_path_edges is None or depth_of_parent + extra <= cfg.max_path_edges
 
     expanded_toward_goal: set[int] = set()
+    pool = _FeasibleCandidates(feasible, half, rng) if feasible is not None else None
     for k in range(1, cfg.max_iterations + 1):
         if clock() >= deadline:
             run.timed_out = True
@@ -380,8 +413,13 @@ def _search(start: np.ndarray, goal: np.ndarray, score: _CountingScorer, cfg: Pl
         to_goal = rng.random() < cfg.p_goal
         if to_goal:
             cand = goal
-        else:
+        elif feasible is None:
             cand = np.concatenate([rng.uniform(-half, half), random_quat(rng)])
+        else:
+            drawn = pool.next()
+            if drawn is None:  # no feasible pose in FEASIBLE_MAX_BATCHES batches: the iteration is spent
+                continue
+            cand = drawn
         near_i = tree.nearest(cand, cfg)
         near = tree.poses[near_i].copy()
         farther = not to_goal and cfg.p_reject > 0.0 and rho_to_goal(cand) > rho_to_goal(near)
@@ -394,7 +432,7 @@ def _search(start: np.ndarray, goal: np.ndarray, score: _CountingScorer, cfg: Pl
             expanded_toward_goal.add(near_i)
 
         # --- expansion: star children of p_near, each direction cut at its first failure
-        steps = [_direction_steps(near, cand, d, cfg) for d in cfg.directions]
+        steps = [direction_steps(near, cand, d, cfg) for d in cfg.directions]
         steps = [s for s in steps if s.shape[0]]
         if not steps:
             continue
@@ -519,14 +557,17 @@ def _one_edge(start: Pose, goal: Pose, start_row: np.ndarray, goal_row: np.ndarr
 
 # ------------------------------------------------------------------------------ entry point
 def plan(start: Pose, goal: Pose, scorer: Scorer, cloud: Any = None, config: PlannerConfig | None = None,
-         seed: int = 0, clock: Clock = time.monotonic) -> PlanResult:
+         seed: int = 0, clock: Clock = time.monotonic, feasible: Feasible | None = None) -> PlanResult:
     """Plan a waypoint path from ``start`` to ``goal`` (grasp frame) with Algorithm 1.
 
     ``cloud`` is passed to ``scorer.score`` untouched. ``seed`` (>= 0) fixes every random draw:
     restart ``i`` uses ``SeedSequence(seed).spawn(restarts)[i]``, so the same seed, config and
     scorer give the same result, and restart 0 equals a ``restarts=1`` plan with the same seed
     (as long as the timeout does not cut either short). ``clock`` gives seconds and is the only
-    time source (planning_time_s, timeout)."""
+    time source (planning_time_s, timeout). ``feasible`` (``(n, 7)`` poses -> ``(n,)`` bool, e.g.
+    :class:`rg_planner.core.feasible.GraspFeasibility`): random candidates are drawn only among
+    the poses it accepts (32 drawn per call, rejection sampling; the goal candidate is not
+    checked); None: every pose of the box, as Algorithm 1."""
     cfg = config if config is not None else PlannerConfig()
     if isinstance(seed, bool) or not isinstance(seed, (int, np.integer)) or seed < 0:
         raise ValueError(f"seed must be a non-negative int, got {seed!r}")
@@ -553,7 +594,7 @@ def plan(start: Pose, goal: Pose, scorer: Scorer, cloud: Any = None, config: Pla
             break
         calls0, pairs0 = counter.calls, counter.pairs
         search_seq, robust_seq = child.spawn(2)
-        run = _search(start_row, goal_row, counter, cfg, np.random.default_rng(search_seq), clock, deadline)
+        run = _search(start_row, goal_row, counter, cfg, np.random.default_rng(search_seq), clock, deadline, feasible)
         runs.append(run)
         robust_seqs.append(robust_seq)
         counts.append((counter.calls - calls0, counter.pairs - pairs0))
