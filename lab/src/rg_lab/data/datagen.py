@@ -32,10 +32,11 @@ from __future__ import annotations
 
 import argparse
 import json
+import math
 import sys
 import time
 from collections.abc import Callable, Sequence
-from dataclasses import asdict, dataclass, field
+from dataclasses import asdict, dataclass, field, replace
 from functools import partial
 from pathlib import Path
 from typing import Any
@@ -54,6 +55,8 @@ from rg_lab.data.dataset import (
     write_shard,
 )
 from rg_lab.data.sampling import (
+    REL_ROT_HAAR,
+    REL_ROT_UNIFORM_ANGLE,
     REBALANCE_POS_NOISE_M,
     REBALANCE_ROT_NOISE_RAD,
     PairSamplingConfig,
@@ -61,8 +64,12 @@ from rg_lab.data.sampling import (
     sample_pairs,
     shard_rng,
 )
+from rg_lab.data.planner_edges import KINDS, PlannerEdgeConfig, grasp_feasible_for, sample_planner_edges
 from rg_lab.data.symmetry import TRAINING_EXCLUDED
 
+DISTRIBUTION_UNIFORM = "uniform"
+DISTRIBUTION_PLANNER = "planner"
+DISTRIBUTIONS = (DISTRIBUTION_UNIFORM, DISTRIBUTION_PLANNER)
 REBALANCED_SHARD_OFFSET = 50_000
 """Rebalanced shard ``k`` has index ``REBALANCED_SHARD_OFFSET + k`` (sampled shards are below it)."""
 DEFAULT_STEPS = 600
@@ -185,8 +192,15 @@ class DatagenConfig:
     sampling: PairSamplingConfig = field(default_factory=PairSamplingConfig)
     pos_noise_m: float = REBALANCE_POS_NOISE_M
     rot_noise_rad: float = REBALANCE_ROT_NOISE_RAD
+    distribution: str = DISTRIBUTION_UNIFORM
+    """``uniform``: :func:`sampling.sample_pairs` with ``sampling``; ``planner``: the planner's own
+    edges, :func:`planner_edges.sample_planner_edges` with ``edges`` (feasible tree poses; rebalanced
+    copies clipped to the planner's workspace box)."""
+    edges: PlannerEdgeConfig = field(default_factory=PlannerEdgeConfig)
 
     def __post_init__(self) -> None:
+        if self.distribution not in DISTRIBUTIONS:
+            raise ValueError(f"distribution must be one of {DISTRIBUTIONS}, got {self.distribution!r}")
         if self.object_name in TRAINING_EXCLUDED:
             raise ValueError(f"{self.object_name!r} is the unseen test object: no training data for it")
         if self.shards < 0 or self.pairs_per_shard < 1 or self.rebalance < 0 or self.steps < 1:
@@ -201,7 +215,8 @@ def _episode_seeds(cfg: DatagenConfig, shard_index: int, n: int) -> np.ndarray:
 
 
 def _write(out: Path, cfg: DatagenConfig, shard_index: int, source: str, starts: np.ndarray, goals: np.ndarray,
-           outcomes: Sequence[Outcome], parents: np.ndarray | None, physics: dict, ctl_version: str, wall_s: float) -> Path:
+           outcomes: Sequence[Outcome], parents: np.ndarray | None, physics: dict, ctl_version: str, wall_s: float,
+           kinds: np.ndarray | None = None) -> Path:
     ids = episode_ids(shard_index, len(outcomes))
     keep = np.array([o.ok for o in outcomes], dtype=bool)
     kept = [o for o in outcomes if o.ok]
@@ -225,7 +240,7 @@ def _write(out: Path, cfg: DatagenConfig, shard_index: int, source: str, starts:
     meta = ShardMeta(
         object=cfg.object_name, generator_seed=cfg.seed, controller_version=ctl_version, physics=physics,
         shard_index=shard_index,
-        sampling={**asdict(cfg.sampling), "source": source, "pairs": len(outcomes),
+        sampling={**asdict(cfg.sampling), "source": source, "pairs": len(outcomes), **_distribution_meta(cfg, kinds, keep),
                   "rebalance_pos_noise_m": cfg.pos_noise_m, "rebalance_rot_noise_rad": cfg.rot_noise_rad,
                   "episode_steps": cfg.steps},
         extra={"grasp_failures": reasons.count("grasp_failed"), "unhealthy": reasons.count("unhealthy"),
@@ -234,9 +249,36 @@ def _write(out: Path, cfg: DatagenConfig, shard_index: int, source: str, starts:
     return write_shard(out, table, meta)
 
 
+def _distribution_meta(cfg: DatagenConfig, kinds: np.ndarray | None, keep: np.ndarray) -> dict[str, Any]:
+    """The shard's pair distribution; planner-edge shards also list each kept row's kind (in row
+    order) and the kind counts of the kept rows."""
+    if cfg.distribution == DISTRIBUTION_UNIFORM:
+        return {"distribution": DISTRIBUTION_UNIFORM}
+    meta: dict[str, Any] = {"distribution": DISTRIBUTION_PLANNER, "planner_edges": cfg.edges.to_dict()}
+    if kinds is not None:
+        kept = [str(k) for k in np.asarray(kinds, dtype=object)[keep]]
+        meta["kinds"] = kept
+        meta["kind_counts"] = {k: kept.count(k) for k in KINDS}
+    return meta
+
+
+def draw_pairs(cfg: DatagenConfig, shard_index: int, feasible=None) -> tuple[np.ndarray, np.ndarray, np.ndarray | None]:
+    """The sampled shard's pairs ``(starts, goals, kinds)`` (kinds None for the uniform
+    distribution), from the shard's own generator: the same shard always gets the same pairs."""
+    rng = shard_rng(cfg.seed, cfg.object_name, shard_index)
+    if cfg.distribution == DISTRIBUTION_UNIFORM:
+        starts, goals = sample_pairs(rng, cfg.pairs_per_shard, cfg.sampling)
+        return starts, goals, None
+    feasible = feasible if feasible is not None else grasp_feasible_for(cfg.object_name)
+    return sample_planner_edges(rng, cfg.pairs_per_shard, feasible, cfg.edges, cfg.sampling)
+
+
 def generate(cfg: DatagenConfig, out: str | Path, runner: Runner = sim_runner, progress: bool = True,
-             log: Callable[[str], None] = print, physics: dict | None = None, ctl_version: str | None = None) -> dict[str, Any]:
-    """Write the missing shards of ``cfg`` into ``out``; returns counts of what was done."""
+             log: Callable[[str], None] = print, physics: dict | None = None, ctl_version: str | None = None,
+             feasible=None) -> dict[str, Any]:
+    """Write the missing shards of ``cfg`` into ``out``; returns counts of what was done.
+    ``feasible`` (planner distribution only): the pose-row feasibility test, default
+    ``grasp_feasibility`` on the object's shape."""
     from tqdm import tqdm
 
     out = Path(out)
@@ -251,14 +293,14 @@ def generate(cfg: DatagenConfig, out: str | Path, runner: Runner = sim_runner, p
     bar = tqdm(total=None, unit="ep", desc=cfg.object_name, disable=not progress, file=sys.stderr)
     try:
         for k in todo:
-            rng = shard_rng(cfg.seed, cfg.object_name, k)
-            starts, goals = sample_pairs(rng, cfg.pairs_per_shard, cfg.sampling)
             if k not in done:
+                starts, goals, kinds = draw_pairs(cfg, k, feasible)
                 bar.set_postfix(shard=str(k))
                 t0 = time.monotonic()
                 outcomes = runner(cfg.object_name, starts, goals, _episode_seeds(cfg, k, len(starts)), cfg.steps,
                                   cfg.processes, bar.update)
-                path = _write(out, cfg, k, SOURCE_SAMPLED, starts, goals, outcomes, None, physics, ctl_version, time.monotonic() - t0)
+                path = _write(out, cfg, k, SOURCE_SAMPLED, starts, goals, outcomes, None, physics, ctl_version,
+                              time.monotonic() - t0, kinds)
                 counts["sampled_shards"] += 1
                 counts["episodes"] += len(outcomes)
                 counts["positives"] += sum(o.label for o in outcomes if o.ok)
@@ -270,8 +312,10 @@ def generate(cfg: DatagenConfig, out: str | Path, runner: Runner = sim_runner, p
             rb = REBALANCED_SHARD_OFFSET + k
             rrng = shard_rng(cfg.seed, cfg.object_name, rb)
             if len(pos):
+                box = (cfg.sampling if cfg.distribution == DISTRIBUTION_UNIFORM else
+                       replace(cfg.sampling, pos_half_extent_m=tuple(cfg.edges.workspace_half_extent_m)))
                 s2, g2, parent = rebalance_pairs(rrng, table.start[pos], table.goal[pos], cfg.rebalance,
-                                                 cfg.pos_noise_m, cfg.rot_noise_rad, cfg.sampling)
+                                                 cfg.pos_noise_m, cfg.rot_noise_rad, box)
             else:
                 s2, g2, parent = np.zeros((0, 7)), np.zeros((0, 7)), np.zeros(0, dtype=np.int64)
             bar.set_postfix(shard=str(rb))
@@ -290,6 +334,21 @@ def generate(cfg: DatagenConfig, out: str | Path, runner: Runner = sim_runner, p
     return counts
 
 
+def parse_shares(text: str) -> dict[str, float]:
+    """``"rotation=0.3,goal=0.2,..."`` -> ``{"rotation": 0.3, ...}``; kinds not named get 0."""
+    out = {k: 0.0 for k in KINDS}
+    for item in text.split(","):
+        name, sep, value = item.partition("=")
+        name = name.strip()
+        if not sep or name not in KINDS:
+            raise ValueError(f"--edge-shares: {item!r} is not KIND=SHARE with KIND one of {', '.join(KINDS)}")
+        try:
+            out[name] = float(value)
+        except ValueError:
+            raise ValueError(f"--edge-shares: {value!r} is not a number") from None
+    return out
+
+
 def main(argv: list[str] | None = None) -> int:
     p = argparse.ArgumentParser(prog="rg lab datagen", description=__doc__.split("\n\n")[0])
     p.add_argument("--object", required=True, help="a training object's name")
@@ -304,11 +363,32 @@ def main(argv: list[str] | None = None) -> int:
     p.add_argument("--ray", metavar="ADDRESS", default=None,
                    help="run the episodes on Ray: 'auto' (the cluster this node joined with `ray start`), "
                         "'ray://HOST:10001', or 'local' (start Ray here); default: a local process pool")
+    p.add_argument("--distribution", choices=DISTRIBUTIONS, default=DISTRIBUTION_UNIFORM,
+                   help="pairs: 'uniform' (the facts sheet's sampling) or 'planner' (the RRT's own edges: steps "
+                        "from feasible tree poses, goal connections, uniform pairs; see rg_lab.data.planner_edges); "
+                        "default: %(default)s. Use a separate --out folder per distribution")
+    p.add_argument("--edge-shares", metavar="KIND=SHARE,...", default=None,
+                   help="planner distribution: shares of " + ", ".join(KINDS) + " summing to 1 (default: "
+                        + ", ".join(f"{k}={v:g}" for k, v in PlannerEdgeConfig().shares().items()) + ")")
+    p.add_argument("--max-rel-rot-deg", type=float, default=None,
+                   help="uniform pairs: largest relative rotation (default: 180)")
+    p.add_argument("--rel-rot", choices=(REL_ROT_UNIFORM_ANGLE, REL_ROT_HAAR), default=None,
+                   help="uniform pairs: relative angle uniform (default) or independent uniform orientations")
     p.add_argument("--quiet", action="store_true")
     a = p.parse_args(argv)
     if a.processes < 0 or (a.processes == 0 and a.ray is None):
         p.error("--processes must be >= 1 (0 only with --ray)")
-    cfg = DatagenConfig(a.object, a.shards, a.pairs_per_shard, a.rebalance, a.seed, a.steps, a.processes)
+    try:
+        sampling = PairSamplingConfig(**{k: v for k, v in (
+            ("max_rel_rot_rad", None if a.max_rel_rot_deg is None else math.radians(a.max_rel_rot_deg)),
+            ("rel_rot", a.rel_rot)) if v is not None})
+        edges = PlannerEdgeConfig(**parse_shares(a.edge_shares)) if a.edge_shares else PlannerEdgeConfig()
+        if a.edge_shares and a.distribution != DISTRIBUTION_PLANNER:
+            raise ValueError("--edge-shares needs --distribution planner")
+        cfg = DatagenConfig(a.object, a.shards, a.pairs_per_shard, a.rebalance, a.seed, a.steps, a.processes,
+                            sampling=sampling, distribution=a.distribution, edges=edges)
+    except ValueError as e:
+        p.error(str(e))
     runner = sim_runner if a.ray is None else partial(sim_runner, ray_address=a.ray)
     counts = generate(cfg, a.out, runner=runner, progress=not a.quiet)
     print(json.dumps(counts))
