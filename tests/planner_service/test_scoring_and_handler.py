@@ -202,6 +202,11 @@ def test_args_map_onto_the_configs():
     prov = provider_from_args(args)
     assert prov.models["synthetic"].max_rot_rad == pytest.approx(math.radians(20))
     assert service_config_from_args(p.parse_args([])).planner == PlannerConfig()
+    default = service_config_from_args(p.parse_args([]))
+    assert default.feasible_candidates and default.planner.batch_directions
+    off = service_config_from_args(p.parse_args(["--no-feasible-candidates", "--no-batch-directions"]))
+    assert not off.feasible_candidates and not off.planner.batch_directions
+    assert p.parse_args(["--torch-threads", "2"]).torch_threads == 2 and p.parse_args([]).torch_threads == 1
     for bad in (["--workers", "0"], ["--restarts", "0"], ["--max-timeout-s", "-1"], ["--trace-max-nodes", "3"]):
         with pytest.raises(ValueError):
             service_config_from_args(p.parse_args(bad))
@@ -277,6 +282,27 @@ def test_request_budgets_reach_the_core_and_events_are_sent():
     sent = node.publishers[keys.event_plan(HAND)].sent
     assert [e.found for e in sent] == [False, True]
     assert app.answered == 2 and app.found == 1
+
+
+def test_known_objects_plan_among_feasible_candidates_clouds_do_not(monkeypatch):
+    """The handler hands the core the object's feasibility test (a request cloud has no shape)."""
+    import rg_planner.app as app_module
+    from rg_planner.core.feasible import GraspFeasibility
+
+    seen = []
+    real_plan = app_module.plan
+
+    def spy(*a, **kw):
+        seen.append(kw.get("feasible"))
+        return real_plan(*a, **kw)
+
+    monkeypatch.setattr(app_module, "plan", spy)
+    app, _ = make_app(planner=PlannerConfig(restarts=1, robust_copies=0))
+    app.handle(decode(cube_request(seed=1)))
+    assert isinstance(seen[-1], GraspFeasibility)
+    app_off, _ = make_app(planner=PlannerConfig(restarts=1, robust_copies=0), feasible_candidates=False)
+    app_off.handle(decode(cube_request(seed=1)))
+    assert seen[-1] is None
 
 
 def test_robust_scores_reported_when_robustness_is_on():

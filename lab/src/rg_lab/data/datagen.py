@@ -4,6 +4,13 @@ pairs and write labelled Parquet shards (``dataset.py``).
     rg lab datagen --object cube --out data/reach --shards 40 \\
         --pairs-per-shard 256 [--rebalance 2] [--processes 2] [--seed 0] [--steps 600] [--ray auto]
 
+    rg lab datagen --object cube --out data/reach_planner --distribution planner --shards 24 \
+        --pairs-per-shard 256 --rebalance 1 [--edge-shares rotation=0.3,translation=0.1,...]
+
+``--distribution planner`` draws the planner's own edges (:mod:`rg_lab.data.planner_edges`:
+steps from grasp-feasible tree poses, goal connections, uniform pairs; every row's kind in the
+shard's metadata) instead of uniform pairs; keep the two in separate folders.
+
 Per object and shard index ``k`` (shards already on disk are skipped, so an interrupted run
 resumes where it stopped and redraws nothing):
 
