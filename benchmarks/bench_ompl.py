@@ -44,7 +44,9 @@ import numpy as np
 OBJECTS = ("cube", "cube_w_opening", "mug", "rectangular", "prism_w_handle")
 PLANNERS = ("ours", "ours_first", "ompl_rrtconnect", "ompl_rrt")
 """``ours``: the service's configuration (10 restarts, robust ranking: the best of 10 paths);
-``ours_first``: one tree, no robustness copies (the first path found, as OMPL returns)."""
+``ours_first``: trees grown one after another until one connects (at most ``FIRST_MAX_TREES``,
+within the budget), no robustness copies: the first path found, as OMPL returns."""
+FIRST_MAX_TREES = 1000
 
 
 def make_pairs(object_name: str, n: int, seed: int, feasible, min_rot_deg: float, max_rot_deg: float,
@@ -90,8 +92,8 @@ def run_ours(start: np.ndarray, goal: np.ndarray, edge: EdgeTest, feasible, budg
     from rg_planner.core import PlannerConfig, plan
 
     cfg = replace(PlannerConfig(), timeout_s=budget_s, threshold=edge.threshold)
-    if first:
-        cfg = replace(cfg, restarts=1, robust_copies=0)
+    if first:  # trees until one connects or the budget runs out, its path as found
+        cfg = replace(cfg, restarts=FIRST_MAX_TREES, stop_after_found=1, robust_copies=0)
     t0 = time.perf_counter()
     r = plan(Pose.of(start[:3], start[3:]), Pose.of(goal[:3], goal[3:]), edge, edge.object_name, cfg, seed=seed,
              feasible=feasible)

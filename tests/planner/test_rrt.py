@@ -335,3 +335,18 @@ def test_default_config_quarter_turn_uses_ten_restarts():
     r = plan(start, goal, REACH, None, PlannerConfig(), seed=0, clock=FakeClock())
     assert r.found and len(r.restarts) == 10 and r.planning_time_s == 0.0
     assert_valid_path(r, start, goal)
+
+
+def test_stop_after_found_returns_the_first_path_of_the_restarts():
+    start, goal = cube_quarter_turn()
+    cfg = dataclasses.replace(FAST, restarts=6)
+    every = plan(start, goal, REACH, None, cfg, seed=2)
+    first = plan(start, goal, REACH, None, dataclasses.replace(cfg, stop_after_found=1), seed=2)
+    k = next(i for i, s in enumerate(every.restarts) if s.found)
+    assert len(first.restarts) == k + 1 and first.best_restart == k
+    tree_k = every.traces[k]  # the same tree (same seeds): the first path is its path
+    np.testing.assert_allclose(rows(first.waypoints), tree_k.poses[list(tree_k.path_indices)], atol=1e-12)
+    alone = plan(start, goal, ConstantScorer(0.0), None, dataclasses.replace(cfg, max_iterations=5, stop_after_found=1), seed=0)
+    assert not alone.found and len(alone.restarts) == 6  # nothing found: every restart runs
+    with pytest.raises(ValueError):
+        PlannerConfig(stop_after_found=0)

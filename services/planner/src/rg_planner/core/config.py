@@ -90,6 +90,10 @@ class PlannerConfig:
     """Independent trees per query (seeds spawned from the query seed); the found path with the
     highest minimum edge score wins, ties broken by fewer edges, then the earlier restart
     (their code: 10)."""
+    stop_after_found: int | None = None
+    """Stop starting restarts once this many trees found a path (1: the first path found, as
+    OMPL's planners return; with many ``restarts`` this makes the planner anytime: trees are
+    grown until one connects or the budget runs out). None: all ``restarts`` trees."""
     robust_copies: int = 10
     """Edge robustness for ranking restarts: a found path's edge score becomes the minimum over the
     nominal score and this many copies with the edge's start pose perturbed. 0: off.
@@ -126,6 +130,8 @@ class PlannerConfig:
         count("max_iterations", 1)
         count("restarts", 1)
         count("robust_copies", 0)
+        if self.stop_after_found is not None:
+            count("stop_after_found", 1)
         if self.first_steps is not None:
             count("first_steps", 1)
         if self.max_path_edges is not None:

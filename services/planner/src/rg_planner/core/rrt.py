@@ -600,6 +600,8 @@ def plan(start: Pose, goal: Pose, scorer: Scorer, cloud: Any = None, config: Pla
         counts.append((counter.calls - calls0, counter.pairs - pairs0))
         if run.timed_out:
             break
+        if cfg.stop_after_found is not None and sum(r.found for r in runs) >= cfg.stop_after_found:
+            break
     # robustness ranking after the search (found paths only; the budget does not cut it short)
     ranking, pruned = _rank_restarts(runs, robust_seqs, counter, cfg)
     stats: list[RestartStats] = []
