@@ -239,6 +239,8 @@ def main(argv: list[str] | None = None) -> int:
                 del r["waypoints"]
                 per[kind].append(r)
         results["objects"][obj] = {k: summarise(v) for k, v in per.items()}
+        results.setdefault("queries", {})[obj] = {k: [{"found": r["found"], "edges": r["edges"], "time_s": round(r["time_s"], 4),
+                                                      "calls": r["calls"]} for r in v] for k, v in per.items()}
         results["objects"][obj]["rotation_deg_median"] = float(np.median(np.degrees(
             2 * np.arccos(np.clip(np.abs(np.sum(starts[:, 3:] * goals[:, 3:], axis=1)), 0, 1)))))
         line = "  ".join(f"{k}: {v['found']}/{v['queries']} found, {v['edges_median']} edges, "
