@@ -42,7 +42,9 @@ from rg_common.latest import Latest
 from rg_common.messages import TIMEOUT_MAX_S, PlanEvent, PlanReply, PlanRequest, RollerState
 from rg_common.runtime import ServiceNode
 
+from rg_common.contact_geometry import object_shape
 from rg_planner.core import PlannerConfig, PlanResult, TreeTrace, plan
+from rg_planner.core.feasible import GraspFeasibility
 from rg_planner.scoring import (
     SOURCE_LEARNED,
     SOURCE_SYNTHETIC,
@@ -77,6 +79,10 @@ class ServiceConfig:
     """Refuse a goal of a named object that the open hand could not hold (``infeasible_pose``)."""
     planner: PlannerConfig = field(default_factory=PlannerConfig)
     """Everything but max_iterations and timeout_s, which each request sets."""
+    feasible_candidates: bool = True
+    """Known objects: the RRT draws random candidates only among grasp-feasible poses
+    (``rg_planner.core.feasible``, = ``rg_common.feasibility.grasp_feasibility(...).ok``); request
+    clouds have no shape model and are planned without the test."""
 
     def __post_init__(self) -> None:
         if not (isinstance(self.workers, int) and self.workers >= 1):
@@ -166,6 +172,7 @@ class PlannerApp:
         self.provider = provider
         self.config = config if config is not None else ServiceConfig()
         self._lock = threading.Lock()
+        self._feasibility: dict[str, GraspFeasibility] = {}
         self.answered = 0
         self.found = 0
         self.event_pub = node.publisher(keys.event_plan(node.hand)) if self.config.publish_events else None
@@ -191,7 +198,9 @@ class PlannerApp:
         check_request(req, self.config.max_timeout_s, self.config.check_feasibility)
         scoring = self.provider.for_request(req)
         cfg = replace(self.config.planner, max_iterations=req.max_iterations, timeout_s=req.timeout_s)
-        result = plan(req.start, req.goal, scoring.scorer, scoring.cloud, cfg, seed=req.seed, clock=self.clock)
+        feasible = self._feasible(req.object) if self.config.feasible_candidates and req.object is not None else None
+        result = plan(req.start, req.goal, scoring.scorer, scoring.cloud, cfg, seed=req.seed, clock=self.clock,
+                      feasible=feasible)
         if self.node.stopping:
             raise MessageError("the planner is stopping", "unavailable")
         reply = reply_of(result, scoring.model, cfg.robust_copies > 0)
@@ -204,6 +213,13 @@ class PlannerApp:
                  " (time budget ran out)" if result.timed_out else "")
         self._publish(result)
         return reply
+
+    def _feasible(self, name: str) -> GraspFeasibility:
+        with self._lock:
+            f = self._feasibility.get(name)
+            if f is None:
+                f = self._feasibility[name] = GraspFeasibility(object_shape(name))
+            return f
 
     def _publish(self, result: PlanResult) -> None:
         if self.event_pub is None:
@@ -238,8 +254,10 @@ def add_args(p: argparse.ArgumentParser) -> None:
                    help=f"rank found paths by edge scores over {ROBUST_COPIES_ON} perturbed copies (default: on)")
     g.add_argument("--threshold", type=float, default=PlannerConfig().threshold,
                    help="an edge is reachable when its score is above this (default: %(default)s)")
-    g.add_argument("--batch-directions", action="store_true",
-                   help="score all expansion directions in one classifier call (same result, fewer calls)")
+    g.add_argument("--batch-directions", action=argparse.BooleanOptionalAction, default=PlannerConfig().batch_directions,
+                   help="score all expansion directions in one classifier call (same result, fewer calls; default: on)")
+    g.add_argument("--torch-threads", type=int, default=1,
+                   help="torch intra-op threads for the learned scorer (denormals are flushed too; default: %(default)s)")
     g.add_argument("--max-timeout-s", type=float, default=DEFAULT_MAX_TIMEOUT_S,
                    help="refuse requests whose timeout_s exceeds this (default: %(default)s s)")
     g.add_argument("--trace-max-nodes", type=int, default=DEFAULT_TRACE_MAX_NODES,
@@ -247,6 +265,8 @@ def add_args(p: argparse.ArgumentParser) -> None:
     g.add_argument("--no-events", action="store_true", help="do not publish plan events")
     g.add_argument("--feasibility-check", action=argparse.BooleanOptionalAction, default=True,
                    help="refuse goals of a named object the hand could not hold (reply_err infeasible_pose; default: on)")
+    g.add_argument("--feasible-candidates", action=argparse.BooleanOptionalAction, default=True,
+                   help="known objects: draw RRT candidates only among grasp-feasible poses (default: on)")
 
 
 def service_config_from_args(args: argparse.Namespace) -> ServiceConfig:
@@ -254,7 +274,8 @@ def service_config_from_args(args: argparse.Namespace) -> ServiceConfig:
     planner = replace(PlannerConfig(), restarts=args.restarts, robust_copies=ROBUST_COPIES_ON if args.robust else 0,
                       threshold=args.threshold, batch_directions=args.batch_directions)
     return ServiceConfig(workers=args.workers, max_timeout_s=args.max_timeout_s, trace_max_nodes=args.trace_max_nodes,
-                         publish_events=not args.no_events, check_feasibility=args.feasibility_check, planner=planner)
+                         publish_events=not args.no_events, check_feasibility=args.feasibility_check, planner=planner,
+                         feasible_candidates=args.feasible_candidates)
 
 
 def provider_from_args(args: argparse.Namespace) -> ScorerProvider:
