@@ -18,16 +18,20 @@ def _pose(x, angle, axis=(0, 0, 1)):
     return Pose.of([x, 0.0, 0.0], quat_from_axis_angle(axis, angle))
 
 
-def test_reached_at_the_first_pose_inside_both_tolerances():
+@pytest.mark.parametrize("margin", [0.0, 0.1])
+def test_reached_at_the_first_pose_inside_both_tolerances_less_the_margin(margin):
     # exponential approach of position and angle
     xs = [0.01 * (1 - 0.97**k) for k in range(400)]
     angs = [0.6 * (1 - 0.98**k) for k in range(400)]
     poses = [_pose(x, a) for x, a in zip(xs, angs)]
-    first = next(
-        k for k in range(400)
-        if abs(0.01 - xs[k]) < 0.005 and orientation_error(GOAL.quat, poses[k].quat) < 0.05
-    )
-    assert classify_sequence(CFG, poses, GOAL) == (Termination.REACHED, first)
+
+    def first_inside(m: float) -> int:
+        return next(k for k in range(400) if abs(0.01 - xs[k]) < 0.005 * (1 - m)
+                    and orientation_error(GOAL.quat, poses[k].quat) < 0.05 * (1 - m))
+
+    assert classify_sequence(ControllerConfig(reach_margin=margin), poses, GOAL) == (Termination.REACHED, first_inside(margin))
+    if margin:  # the margin stops later than the bare tolerances
+        assert first_inside(margin) > first_inside(0.0)
 
 
 def test_a_position_jump_over_6_mm_within_5_steps_is_a_drop():
