@@ -115,6 +115,8 @@ TRACKING_MODES = ("truth", "tags-imu")
 """``truth``: the sim publishes the true object pose; ``tags-imu``: it publishes camera images and
 IMU samples instead and the tracker fuses them into ``state/object_pose``."""
 TRACKING_ARGS = {"sim": ("--tracking", "tags-imu"), "tracker": ("--source", "tags-imu")}
+TRACKED_POSE_ARGS = {"controller": ("--reach-margin", "0.1")}
+"""Where the tracker makes the pose (noisy, late), the controller stops inside the tolerance."""
 
 
 @dataclass
@@ -170,6 +172,8 @@ def plan_stack(
                 argv += ["--spawn"] if view == "native" else ["--serve-web"]
         if tracking == "tags-imu":
             argv += list(TRACKING_ARGS.get(name, ()))
+        if "tracker" in services:
+            argv += list(TRACKED_POSE_ARGS.get(name, ()))
         argv += list(extra_args.get(name, ()))
         plan.processes.append(ProcessSpec(name, tuple(argv), death_signal=signal.SIGTERM if name == RECORDER else signal.SIGKILL))
     plan.backend = backend

@@ -10,7 +10,8 @@ from dataclasses import asdict
 
 from rg_common.geometry import Pose, pose_errors
 
-from .protocol import FinalApproach, FinalErrorPolicy, Perturbation, Randomisation, TrackedPoseModel, apply_physics
+from .protocol import (TRACKED_REACH_MARGIN, FinalApproach, FinalErrorPolicy, Perturbation, Randomisation, TrackedPoseModel,
+                       apply_physics)
 from .trials import Trial, trial_perturbation
 
 
@@ -44,7 +45,8 @@ def run_trial(job: dict) -> dict:
         start = Pose.of(job["start"]["pos_m"], job["start"]["quat_wxyz"])
         goal = Pose.of(job["goal"]["pos_m"], job["goal"]["quat_wxyz"])
         wps = tuple(Pose.of(w["pos_m"], w["quat_wxyz"]) for w in job["waypoints"])
-        cfg = ControllerConfig(**{**job.get("controller", {}), "max_steps": job["steps_per_waypoint"]})
+        margin = {"reach_margin": TRACKED_REACH_MARGIN} if randomisation.tracked else {}
+        cfg = ControllerConfig(**{**margin, **job.get("controller", {}), "max_steps": job["steps_per_waypoint"]})
         replan = job.get("replan") if job["condition"] != "c3" else None
         execution = ExecutionConfig(job["on_waypoint_failure"], max_replans=replan["max_replans"] if replan else 0)
         planner = _replanner(job["object"], goal, replan, seed=p.seed) if replan and replan["max_replans"] else None

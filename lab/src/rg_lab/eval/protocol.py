@@ -68,6 +68,12 @@ class Randomisation:
         return Perturbation(friction_scale=float(rng.uniform(*self.friction_range)),
                             mass_scale=float(rng.uniform(*self.mass_range)), seed=int(seed))
 
+    @property
+    def tracked(self) -> bool:
+        """The controller sees a noisy or late pose (it then stops inside the tolerance:
+        ``TRACKED_REACH_MARGIN``)."""
+        return self.tracking_pos_noise_m > 0 or self.tracking_rot_noise_rad > 0 or self.tracking_latency_s > 0
+
     def to_dict(self) -> dict:
         return {k: list(v) if isinstance(v, tuple) else v for k, v in asdict(self).items()}
 
@@ -75,6 +81,11 @@ class Randomisation:
     def from_dict(cls, d: dict) -> "Randomisation":
         return cls(**{k: tuple(v) if isinstance(v, list) else v for k, v in d.items()})
 
+
+TRACKED_REACH_MARGIN = 0.1
+"""``ControllerConfig.reach_margin`` when the controller sees the tracked pose (as
+``rg up`` gives the controller with a tracker): it stops at 4.5 mm / 0.045 so that the true
+pose is inside 5 mm / 0.05 too. A ``--set reach_margin=...`` override wins."""
 
 NOMINAL = Randomisation((1.0, 1.0), (1.0, 1.0), 0.0, 0.0, 0.0, 0.0)
 """No randomisation: the nominal physics and the true pose, as the earlier evaluations ran."""

@@ -102,6 +102,8 @@ CANCEL_WAIT_S = 1.0
 class ServiceConfig:
     deadline_s: float = 0.1
     """State older than this (or no new sample for this long) means hold."""
+    reach_margin: float = 0.0
+    """``ControllerConfig.reach_margin``: 0 for the sim's true pose, 0.1 with a tracker."""
     pose_deadline_s: float = 0.2
     plan_timeout_s: float = 15.0
     max_steps_per_waypoint: int = 600
@@ -134,6 +136,9 @@ def add_args(p: argparse.ArgumentParser) -> None:
                    default=ServiceConfig.straight_without_plan,
                    help="when the planner finds no path, drive straight to the goal; --no-straight-without-plan "
                         "answers 'no plan found' without moving (default: straight)")
+    p.add_argument("--reach-margin", type=float, default=0.0,
+                   help="stop once the measured pose is within (1 - margin) x the tolerances (5 mm, 0.05): "
+                        "0 for the sim's true pose, 0.1 with a tracker's noisy, late pose (default: %(default)s)")
     p.add_argument("--max-replans", type=int, default=ServiceConfig.max_replans,
                    help="with the planner: re-plan from the current pose when a waypoint is not reached, at most "
                         "this many times per request (default: %(default)s; 0: never)")
@@ -148,7 +153,7 @@ def service_config_from_args(args: argparse.Namespace) -> ServiceConfig:
                          plan_timeout_s=args.plan_timeout_s, max_steps_per_waypoint=args.max_steps_per_waypoint,
                          execution=ExecutionConfig(WaypointFailure(args.on_waypoint_failure)),
                          straight_without_plan=args.straight_without_plan, check_feasibility=args.feasibility_check,
-                         max_replans=args.max_replans)
+                         max_replans=args.max_replans, reach_margin=args.reach_margin)
 
 
 class ControllerReply(ManipulateReply, frozen=True):
@@ -172,6 +177,8 @@ class ControllerApp:
         self.node = node
         self.cfg = cfg
         self.core = replace(core or ControllerConfig(), max_steps=cfg.max_steps_per_waypoint)
+        if cfg.reach_margin:
+            self.core = replace(self.core, reach_margin=cfg.reach_margin)
         h = node.hand
         self.rollers: Latest[RollerState] = node.subscribe_latest(keys.state_rollers(h), RollerState)
         node.clock = lambda: hand_time(self.rollers)  # the stack's one clock (rg_common.clock)

@@ -211,14 +211,16 @@ class ControllerConfig:
     reach_pos_tol_m: float = 0.005
     reach_ori_tol: float = 0.05
     """Paper eq. 5 error (0.05 ~ 8.1 deg)."""
-    reach_margin: float = 0.1
+    reach_margin: float = 0.0
     """The episode counts as reached once the measured pose is within (1 - margin) x the two
-    tolerances (the progress metric keeps the tolerances themselves). A tracked pose is noisy
-    and late while success is judged on the true pose: a margin stops the controller inside
-    the tolerance rather than on its edge. Measured (docs/evaluation_protocol.md): condition 3
-    under the protocol's tracking noise and latency, seed 1, cube 10/16 -> 12/16, rectangular
-    6/16 -> 8/16 (3 of 13 cube runs "reached" on the tracked pose had ended at e_q 0.051-0.053
-    on the truth); primitive steps on the true pose, tuning seeds, 297/300 -> 295/300."""
+    tolerances (the progress metric keeps the tolerances themselves). For a tracked pose, which
+    is noisy and late while success is judged on the true pose: a margin stops the controller
+    inside the tolerance rather than on its edge. 0 for the true pose (the sim's); the
+    evaluation protocol and ``rg-controller --reach-margin`` use 0.1 with a tracker. Measured
+    (docs/evaluation_protocol.md): condition 3 under the protocol's tracking noise and latency,
+    seed 1, cube 10/16 -> 12/16, rectangular 6/16 -> 8/16 (3 of 13 cube runs "reached" on the
+    tracked pose had ended at e_q 0.051-0.053 on the truth); on the true pose it only costs:
+    primitive steps 297 -> 295 of 300 (tuning), 287 -> 284 of 300 (reporting)."""
     drop_pos_jump_m: float = 0.006
     drop_rot_jump_rad: float = math.radians(11.0)
     drop_window_steps: int = 5

@@ -1,7 +1,7 @@
 """Termination classification of a manipulation episode from the sequence of object poses.
 
 * REACHED: e_p < (1 - reach_margin) reach_pos_tol_m and eq. 5 error < (1 - reach_margin)
-  reach_ori_tol (5 mm, 0.05; margin 0.1 by default: stop at 4.5 mm, 0.045).
+  reach_ori_tol (5 mm, 0.05; margin 0 by default, 0.1 for a tracked pose).
 * DROPPED: the pose jumped by more than drop_pos_jump_m or drop_rot_jump_rad relative to any
   of the previous drop_window_steps poses (6 mm or 11 deg within 5 control steps: the
   authors' slip criterion). The controller's own motion stays far below that (at most about
