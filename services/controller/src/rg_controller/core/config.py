@@ -190,6 +190,12 @@ class ControllerConfig:
     seeds: always 96.3 %, 25 steps 97.5 % (on 158 episodes, 2 lost, none won), 50 steps 98.7 %;
     median unwanted motion on turns 1.50 mm / 2.56 deg -> 1.15 mm / 1.66 deg, on shifts
     1.02 mm / 2.67 deg -> 0.62 mm / 1.38 deg."""
+    ik_reaim_stall_below: float = 3.0
+    """Ours: the stall gate of ``ik_reaim_stall_steps`` only holds while the best progress
+    metric (e_p / 5 mm + e_q / 0.05) is below this; farther from the goal the re-aim acts at
+    once. A primitive step starts at 1.2-1.4 (6 mm, 11 deg), a 90 deg turn at ~11. Condition 3
+    (protocol, seed 1, cube and rectangular, 16 pairs each): the gate everywhere 7+4/32
+    (cube 44 %: 9 of 16 timed out, the large turns waited for stalls), no gate 13+5/32."""
     max_pivot_lead_rad: float = math.radians(20.0)
     """IK mode: pivot targets accumulate like base and roller targets, within this of the measurement."""
 

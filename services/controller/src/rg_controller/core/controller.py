@@ -231,7 +231,10 @@ def step(
 
     base_limit = np.where(IS_PALM, config.max_palm_step_m, config.max_base_step_rad)
     prev = state.targets if state.targets is not None and np.all(np.isfinite(state.targets)) else q
-    stalled = tracker.steps - 1 - tracker.best_step >= config.ik_reaim_stall_steps
+    # far from the goal the re-aim acts at once (a large motion needs its pivots aimed; their drag
+    # is small next to it); near it, only after a stall (a primitive step is not dragged off)
+    stalled = (tracker.steps - 1 - tracker.best_step >= config.ik_reaim_stall_steps) | \
+        (tracker.best_metric >= config.ik_reaim_stall_below)
     if config.contact_ik:
         # contact-point IK (ours): base, pivot drag and roller spin together produce v_c; the
         # aim enters as a soft preference on the pivot increment
