@@ -11,13 +11,14 @@
 # The build installs from PyPI (build with --network host where containers have no bridge).
 #
 # Targets:
-# Stages: deps (locked third-party packages), planner-deps (+ torch), then the targets:
+# Stages: deps (locked third-party packages), planner-deps (+ onnxruntime), then the targets:
 #   runtime  every service but the planner (sim, hand emulator, hand_io, controller, tracker,
 #            recorder) and rg-router; no torch, no CUDA.
-#   planner  runtime + rg-planner and torch. PyPI has only CUDA builds of torch for Linux
-#            x86-64 (the +cpu wheels live on PyTorch's own index, which this build does not
-#            reach), and they do not import without their nvidia-* libraries: this image is
-#            large (sizes measured: deploy/README.md). Inference runs on the CPU.
+#   planner  deps + rg-planner and ONNX Runtime (CPU wheel from PyPI); no torch, no CUDA. The
+#            planner scores edges with the shipped models' .onnx exports (--runtime onnx, the
+#            default where torch is not installed; issue 16). torch is rg-planner's optional
+#            extra "torch" (training, the torch runtime): PyPI's torch for Linux x86-64 is a
+#            CUDA build that needs ~4 GB of nvidia-* libraries (the image was 6.89 GB with it).
 #   router   runtime whose entry point is rg-router (a Python Zenoh router taking zenohd's
 #            flags -l/-c/--cfg/--no-multicast-scouting): for compose where the stock
 #            eclipse/zenoh image cannot be pulled (RG_ROUTER_IMAGE=roller-grasper-router:latest).
@@ -76,8 +77,9 @@ FROM runtime AS router
 ENTRYPOINT ["rg-router"]
 CMD ["--no-multicast-scouting", "-l", "tcp/127.0.0.1:7447"]
 
-# ---- planner-deps: deps + torch (PyPI's CUDA build: see above). Last in the file: the classic
-# builder builds every stage before its target, and only the planner needs this one
+# ---- planner-deps: deps + rg-planner's locked dependencies (onnxruntime; without the optional
+# torch extra). Last in the file: the classic builder builds every stage before its target, and
+# only the planner needs this one
 FROM deps AS planner-deps
 RUN /opt/uv/bin/uv export --frozen --no-dev --no-hashes --no-emit-workspace --package rg-planner -o /tmp/planner.txt \
  && /opt/uv/bin/uv pip install -r /tmp/planner.txt && rm /tmp/planner.txt
@@ -87,7 +89,7 @@ COPY README.md ./
 COPY shared shared
 COPY services/planner services/planner
 RUN /opt/uv/bin/uv pip install --no-deps ./shared ./services/planner \
- && python -c "import rg_planner, torch; print('torch', torch.__version__, 'CUDA available:', torch.cuda.is_available())"
+ && python -c "import importlib.util as u, onnxruntime, rg_planner.learn.registry as r; assert u.find_spec('torch') is None, 'torch in the planner image'; assert r.default_runtime() == 'onnx' and r.available_models() == r.available_models('torch'), r.available_models(); r.load_scorer('unified'); print('onnxruntime', onnxruntime.__version__, 'models', r.available_models())"
 ENV RG_ZENOH_CONNECT=tcp/127.0.0.1:7447
 CMD ["rg-planner", "--help"]
 

@@ -7,6 +7,7 @@ import sys
 from rg_common.runtime import configure_logging, run_service, service_arg_parser
 
 from .app import PlannerApp, add_args, provider_from_args, service_config_from_args
+from .learn.registry import RUNTIME_TORCH, default_runtime
 from .scoring import SOURCE_LEARNED, ProviderError
 
 EXIT_NO_SCORER = 3
@@ -22,7 +23,7 @@ def main(argv: list[str] | None = None) -> int:
     except ValueError as e:
         p.error(str(e))
     configure_logging("planner", args.log_level)
-    if args.scorer == SOURCE_LEARNED:
+    if args.scorer == SOURCE_LEARNED and (args.runtime or default_runtime()) == RUNTIME_TORCH:
         from .learn.model import configure_inference
 
         try:

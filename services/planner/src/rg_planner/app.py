@@ -45,6 +45,7 @@ from rg_common.runtime import ServiceNode
 from rg_common.contact_geometry import object_shape
 from rg_planner.core import PlannerConfig, PlanResult, TreeTrace, plan
 from rg_planner.core.feasible import GraspFeasibility
+from rg_planner.learn.registry import RUNTIME_ONNX, RUNTIMES, default_runtime
 from rg_planner.scoring import (
     SOURCE_LEARNED,
     SOURCE_SYNTHETIC,
@@ -256,8 +257,12 @@ def add_args(p: argparse.ArgumentParser) -> None:
                    help="an edge is reachable when its score is above this (default: %(default)s)")
     g.add_argument("--batch-directions", action=argparse.BooleanOptionalAction, default=PlannerConfig().batch_directions,
                    help="score all expansion directions in one classifier call (same result, fewer calls; default: on)")
-    g.add_argument("--torch-threads", type=int, default=1,
-                   help="torch intra-op threads for the learned scorer (denormals are flushed too; default: %(default)s)")
+    g.add_argument("--runtime", choices=RUNTIMES, default=None,
+                   help="inference runtime of the learned scorer: torch (.pt models) or onnx (.onnx models, ONNX "
+                        "Runtime, no torch needed; the planner image's); default: torch when installed, else onnx")
+    g.add_argument("--torch-threads", "--inference-threads", dest="torch_threads", type=int, default=1,
+                   help="intra-op threads of the learned scorer's runtime, torch or onnx (denormals are flushed too; "
+                        "default: %(default)s)")
     g.add_argument("--max-timeout-s", type=float, default=DEFAULT_MAX_TIMEOUT_S,
                    help="refuse requests whose timeout_s exceeds this (default: %(default)s s)")
     g.add_argument("--trace-max-nodes", type=int, default=DEFAULT_TRACE_MAX_NODES,
@@ -284,4 +289,6 @@ def provider_from_args(args: argparse.Namespace) -> ScorerProvider:
         log.warning("SYNTHETIC scorer: an edge is reachable iff it turns less than %.1f deg and moves less than %.4f m; "
                     "this is not the learned classifier", args.synthetic_max_rot_deg, args.synthetic_max_pos_m)
         return ScorerProvider.synthetic(math.radians(args.synthetic_max_rot_deg), args.synthetic_max_pos_m)
-    return ScorerProvider.learned(args.model, per_object=args.model_per_object, balanced_scores=args.balanced_scores)
+    runtime = args.runtime or default_runtime()
+    return ScorerProvider.learned(args.model, per_object=args.model_per_object, balanced_scores=args.balanced_scores,
+                                  runtime=runtime, threads=args.torch_threads if runtime == RUNTIME_ONNX else None)

@@ -40,7 +40,8 @@ scorer gets exactly its ``n_points`` (default 1024).
 
 Learned scorers are called under a per-model lock: ``LearnedScorer`` keeps an unsynchronised
 cloud cache, and the service's workers share one instance (torch already spreads one call over
-the cores).
+the cores). ``OnnxScorer`` (``--runtime onnx``, no torch: ``learn/onnx_scorer.py``) has the same
+interface and cache and is wrapped the same way.
 """
 
 from __future__ import annotations
@@ -247,10 +248,14 @@ class ScorerProvider:
 
     @classmethod
     def learned(cls, model: str = UNIFIED_MODEL, per_object: bool = False, registry: Any = None,
-                cloud_for_object: CloudForObject | None = None, balanced_scores: bool = False) -> ScorerProvider:
+                cloud_for_object: CloudForObject | None = None, balanced_scores: bool = False,
+                runtime: str | None = None, threads: int | None = None) -> ScorerProvider:
         """Load the learned classifier(s); ``registry`` defaults to ``rg_planner.learn.registry``.
         ``balanced_scores``: the network's class-balanced output, without the models' prior
-        correction (as the authors' planner used it)."""
+        correction (as the authors' planner used it). ``runtime``: ``"torch"`` (``.pt``) or
+        ``"onnx"`` (``.onnx``, no torch needed), None: the registry's default (torch when
+        installed); ``threads``: the onnx runtime's intra-op threads. Both are passed to the
+        registry only when given (a registry without runtimes keeps working)."""
         hint = "pass --scorer synthetic to run with the synthetic threshold scorer instead"
         if registry is None:
             try:
@@ -258,8 +263,9 @@ class ScorerProvider:
             except Exception as e:  # noqa: BLE001 - ImportError usually; a broken torch install raises others
                 raise ProviderError(f"the learned classifier is not available ({REGISTRY_MODULE}: {type(e).__name__}: {e}); "
                                     f"{hint}") from None
+        rt_kw = {"runtime": runtime} if runtime is not None else {}
         try:
-            available = list(registry.available_models())
+            available = list(registry.available_models(**rt_kw))
         except Exception as e:  # noqa: BLE001 - any failure is a start-up error with a hint
             raise ProviderError(f"cannot list the trained models: {type(e).__name__}: {e}; {hint}") from None
         wanted = [model] if model in available else []
@@ -272,7 +278,9 @@ class ScorerProvider:
         models: dict[str, Scorer] = {}
         for name in wanted:
             try:
-                kw = {"use_prior": False} if balanced_scores else {}
+                kw = dict(rt_kw, **({"use_prior": False} if balanced_scores else {}))
+                if threads is not None:
+                    kw["threads"] = threads
                 models[name] = SerializedScorer(registry.load_scorer(name, **kw))
             except Exception as e:  # noqa: BLE001 - any load failure is a start-up error with a hint
                 raise ProviderError(f"cannot load model {name!r}: {type(e).__name__}: {e}; {hint}") from None

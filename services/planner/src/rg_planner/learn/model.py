@@ -61,7 +61,8 @@ import numpy as np
 import torch
 from torch import nn
 
-from rg_common.object_geometry import sample_surface
+from rg_planner.learn.clouds import CLOUD_CACHE_SIZE, farthest_point_sample
+from rg_planner.learn.clouds import default_cloud_provider as _default_cloud_provider
 
 INPUT_SCALE_M = 0.05
 """Coordinates (metres) are divided by this before entering the network."""
@@ -73,7 +74,6 @@ MODEL_FORMAT_VERSION = 1
 DEFAULT_BATCH = 256
 """Pairs per forward pass in the scorer: larger calls are chunked, which bounds memory (the widest
 layer holds batch x points x 256 floats: 256 x 256 x 256 x 4 B = 64 MB)."""
-CLOUD_CACHE_SIZE = 32
 EVAL_CHUNK_ROWS = 4096
 """In eval mode the point MLP runs on about this many points (pairs x points) at a time."""
 
@@ -252,31 +252,6 @@ def parameter_count(model: nn.Module, trainable_only: bool = False) -> int:
 
 
 # ------------------------------------------------------------------------ point clouds
-def farthest_point_sample(points: np.ndarray, n: int, start: int | None = None) -> np.ndarray:
-    """``n`` points by farthest-point sampling; ``start`` the first index (default: the point
-    farthest from the centroid, so the result does not depend on the point order). With fewer
-    than ``n`` points, all are kept and the rest repeat the FPS order from the beginning."""
-    pts = np.asarray(points, dtype=float)
-    if pts.ndim != 2 or pts.shape[1] != 3 or pts.shape[0] < 1:
-        raise ValueError(f"a point cloud must be (M, 3) with M >= 1, got {pts.shape}")
-    if not np.all(np.isfinite(pts)):
-        raise ValueError("point cloud holds non-finite values")
-    m = pts.shape[0]
-    k = min(n, m)
-    if start is None:
-        start = int(np.argmax(np.sum((pts - pts.mean(axis=0)) ** 2, axis=1)))
-    idx = np.empty(k, dtype=np.int64)
-    idx[0] = start
-    d = np.sum((pts - pts[start]) ** 2, axis=1)
-    for i in range(1, k):
-        j = int(np.argmax(d))
-        idx[i] = j
-        d = np.minimum(d, np.sum((pts - pts[j]) ** 2, axis=1))
-    if k < n:
-        idx = np.resize(idx, n)
-    return pts[idx]
-
-
 def cloud_bank(points: np.ndarray, n: int, copies: int, rng: np.random.Generator, random_fraction: float = 0.5) -> np.ndarray:
     """``copies`` training subsets ``(copies, n, 3)`` of one cloud: FPS from random start points
     and, for ``random_fraction`` of them, plain random subsets (so the network also handles
@@ -443,12 +418,6 @@ class FactorisedNet:
 
 
 # ------------------------------------------------------------------------ the planner's scorer
-def _default_cloud_provider(name: str) -> np.ndarray:
-    """Point cloud of a known object by name: the shared geometry's seeded surface sampler (the
-    same surfaces the sim collides with)."""
-    return sample_surface(name, 1024, 0)
-
-
 @dataclass
 class LearnedScorer:
     """The planner's ``Scorer`` backed by a :class:`ReachabilityNet`.
