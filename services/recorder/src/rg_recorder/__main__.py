@@ -24,6 +24,9 @@ def build_parser() -> argparse.ArgumentParser:
     g = p.add_argument_group("rerun")
     g.add_argument("--out", default="recording.rrd", metavar="FILE.rrd",
                    help="write the recording to this file (default: %(default)s; '' for no file)")
+    g.add_argument("--footer", action="store_true",
+                   help="write Rerun's RRD footer (chunk manifest) at close; costs memory growing with the "
+                        "recording's length (default: none; add it later with `rerun rrd optimize`)")
     g.add_argument("--spawn", action="store_true", help="spawn a native Rerun viewer and stream to it")
     g.add_argument("--connect-viewer", default=None, metavar="URL",
                    help="stream to a running viewer, e.g. rerun+http://127.0.0.1:9876/proxy")
@@ -43,7 +46,7 @@ def build_parser() -> argparse.ArgumentParser:
 
 def sink_options(args: argparse.Namespace) -> SinkOptions:
     return SinkOptions(out=args.out or None, spawn=args.spawn, connect_viewer=args.connect_viewer, serve_web=args.serve_web,
-                       grpc_port=args.grpc_port, web_port=args.web_port, open_browser=args.open_browser)
+                       grpc_port=args.grpc_port, web_port=args.web_port, open_browser=args.open_browser, write_footer=args.footer)
 
 
 def run(node: ServiceNode, args: argparse.Namespace) -> None:

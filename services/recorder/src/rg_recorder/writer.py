@@ -37,6 +37,11 @@ class SinkOptions:
     grpc_port: int = DEFAULT_GRPC_PORT
     web_port: int = DEFAULT_WEB_PORT
     open_browser: bool = False
+    write_footer: bool = False
+    """Write Rerun's RRD footer (a manifest of every chunk) when the file is closed. Off by
+    default: to write it, the ``FileSink`` keeps per-chunk metadata in memory for its whole
+    life, so a live recorder grew linearly (~165 kB/s, +124 % in 30 min; see the README). A
+    file without it is a valid RRD; ``rerun rrd optimize`` (or ``merge``) adds one afterwards."""
 
 
 def proxy_url(port: int, host: str = "127.0.0.1") -> str:
@@ -44,14 +49,15 @@ def proxy_url(port: int, host: str = "127.0.0.1") -> str:
 
 
 def open_recording(application_id: str, recording_id: str | None, sinks: SinkOptions,
-                   blueprint=None) -> rr.RecordingStream:
+                   blueprint=None, batcher_config: rr.ChunkBatcherConfig | None = None) -> rr.RecordingStream:
     """A recording stream with the requested sinks (file, spawned/remote viewer, web), with
     ``blueprint`` (default: :func:`rg_recorder.scene.blueprint`) sent first, so a recording
-    opens laid out."""
-    rec = rr.RecordingStream(application_id, recording_id=recording_id)
+    opens laid out. ``batcher_config``: Rerun's micro-batching (default: its own, or the
+    ``RERUN_FLUSH_*`` variables)."""
+    rec = rr.RecordingStream(application_id, recording_id=recording_id, batcher_config=batcher_config)
     targets: list = []
     if sinks.out:
-        targets.append(rr.FileSink(sinks.out))
+        targets.append(rr.FileSink(sinks.out, write_footer=sinks.write_footer))
     urls: list[str] = []
     if sinks.spawn:
         rr.spawn(port=SPAWN_PORT, connect=False, recording=rec)
@@ -97,7 +103,7 @@ class RerunWriter:
         self.rec.flush(timeout_sec=timeout_s)
 
     def close(self) -> None:
-        """Flush everything and close all sinks (writes the .rrd footer).
+        """Flush everything and close all sinks (writes the .rrd footer if asked for).
 
         A sink that cannot take the data (a viewer that never answered) is reported, not
         raised: the file sink is complete either way.
