@@ -174,25 +174,41 @@ def test_torsion_row_matches_the_finger_spin_about_the_normal_to_the_object_s():
     assert np.allclose(plain, contact_ik(kin, p_c, v_c, pref, off, None, -n, dtheta))
 
 
-def test_the_far_pivot_re_aim_waits_for_a_stall():
-    """Before ``ik_reaim_stall_steps`` steps without progress the step is the one without the
-    re-aim (``ik_reaim_rad = 0``); with the gate at 0 it re-aims from the first step."""
+def test_the_far_pivot_re_aim_waits_for_a_stall_near_the_goal():
+    """Near the goal (progress metric below ``ik_reaim_stall_below``), before
+    ``ik_reaim_stall_steps`` steps without progress, the step is the one without the re-aim
+    (``ik_reaim_rad = 0``); with the gate at 0 it re-aims from the first step; far from the goal
+    it re-aims from the first step whatever the gate."""
     from rg_common.contact_geometry import BoxShape
     from rg_common.geometry import Pose, quat_from_axis_angle
 
     from rg_controller.core import ControllerConfig, init_state, step
+    from rg_controller.core.termination import progress_metric
+    from rg_common.geometry import pose_errors
 
     q = nominal_joints()
     shape = BoxShape.of([[0, 0, 0]], [[0.03, 0.03, 0.03]], [0.004])
     pose = Pose.identity()
-    goal = Pose.of([0.0, 0.01, 0.0], quat_from_axis_angle([1.0, 0.0, 0.0], 0.3))
     gated = ControllerConfig(ik_reaim_stall_steps=50)
-    outs = {}
-    for name, cfg in {"gated": gated, "off": ControllerConfig(ik_reaim_rad=0.0), "always": ControllerConfig(ik_reaim_stall_steps=0)}.items():
-        state = init_state(q)
-        for _ in range(3):
-            targets, state, info = step(cfg, q, pose, goal, state, shape=shape)
-        outs[name] = targets
-    assert np.allclose(outs["gated"], outs["off"])
+
+    def run(goal):
+        outs = {}
+        for name, cfg in {"gated": gated, "off": ControllerConfig(ik_reaim_rad=0.0),
+                          "always": ControllerConfig(ik_reaim_stall_steps=0)}.items():
+            state = init_state(q)
+            for _ in range(3):
+                targets, state, info = step(cfg, q, pose, goal, state, shape=shape)
+            outs[name] = targets
+        return outs, info
+
+    near = Pose.of([0.0, 0.005, 0.0], quat_from_axis_angle([1.0, 0.0, 0.0], 0.15))
+    far = Pose.of([0.0, 0.01, 0.0], quat_from_axis_angle([1.0, 0.0, 0.0], 0.6))
+    assert progress_metric(gated, *pose_errors(near, pose)) < gated.ik_reaim_stall_below
+    assert progress_metric(gated, *pose_errors(far, pose)) > gated.ik_reaim_stall_below
+    outs, info = run(near)
     assert np.abs(info.pivot_goal - forward_kinematics(q).pivot).max() > gated.ik_reaim_rad  # a far pivot
+    assert np.allclose(outs["gated"], outs["off"])
     assert not np.allclose(outs["always"], outs["off"])
+    outs, info = run(far)
+    assert np.abs(info.pivot_goal - forward_kinematics(q).pivot).max() > gated.ik_reaim_rad
+    assert np.allclose(outs["gated"], outs["always"]) and not np.allclose(outs["gated"], outs["off"])

@@ -138,7 +138,10 @@ def test_hand_io_bus_configures_and_reads(emu):
     try:
         b.configure()
         for s in emu.servos.values():
-            assert s.torque and s.t[Reg.BUS_WATCHDOG] == cfg.dynamixel.bus_watchdog_ms // 20
+            # armed with 80 ms; on a loaded machine more than 80 ms may pass between configure's
+            # last packet to a servo and this check, and the armed watchdog then trips (0xFF,
+            # which only an armed watchdog does)
+            assert s.torque and s.t[Reg.BUS_WATCHDOG] in (cfg.dynamixel.bus_watchdog_ms // 20, 0xFF)
             assert s.t[Reg.RETURN_DELAY_TIME] == 0
         r = None
         for _ in range(5):
