@@ -142,6 +142,7 @@ def test_cancel_ends_the_manipulation_within_a_control_period_and_the_hand_holds
     last_cmd = max(tc for tc, _ in st.commands)
     # one control period is 10 ms; the bound allows for delivery on a loaded 2-core box
     assert last_cmd - t_cancel < 0.05, f"last command {1e3 * (last_cmd - t_cancel):.1f} ms after the cancel"
+    time.sleep(0.1)  # a state sampled before the last command reached the sim may still be in flight
     n = len(st.states)
     time.sleep(0.5)
     held = [s.target for s in st.states[n:]]
