@@ -51,7 +51,8 @@ def test_overload_reboot_and_teensy_unplug(tmp_path):
             assert wait_for(lambda: len(states.items) > n + 50, 5.0)  # publishing again
             _faults(s, FaultRequest(teensy_unplugged=True))
             assert wait_for(lambda: not alive.present, 5.0)
-            assert any("hand unusable" in m.text for m in states.logs)
+            # the log line and the token's withdrawal travel on different keys: either may come first
+            assert wait_for(lambda: any("hand unusable" in m.text for m in states.logs), 2.0)
             n = len(states.items)
             time.sleep(0.5)
             assert len(states.items) - n < 5  # nothing published while a device is silent

@@ -100,7 +100,10 @@ class DynamixelBus:
 
     def _r(self, joint: str, reg: int, n: int) -> int:
         fn = {1: self.ph.read1ByteTxRx, 2: self.ph.read2ByteTxRx, 4: self.ph.read4ByteTxRx}[n]
-        value, result, error = fn(self.port, self.ids[joint], reg)
+        try:
+            value, result, error = fn(self.port, self.ids[joint], reg)
+        except IndexError:  # the SDK indexes a reply shorter than asked (a late or cut packet) before checking it
+            raise DeviceError(f"{joint} read {reg}: short reply") from None
         self._check(f"{joint} read {reg}", result, error)
         return value
 
