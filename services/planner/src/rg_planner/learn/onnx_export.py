@@ -95,6 +95,18 @@ def random_pose_pairs(n: int, rng: np.random.Generator, max_pos_m: float = 0.02)
     return poses(), poses()
 
 
+def _strip_trace(proto) -> None:
+    """Drop the exporter's per-node metadata and doc strings: source stack traces holding this
+    machine's absolute paths, which the shipped files must not carry (the graph is unchanged)."""
+    graphs = [proto.graph] + [f for f in proto.functions]
+    for g in graphs:
+        for node in g.node:
+            del node.metadata_props[:]
+            node.doc_string = ""
+        if hasattr(g, "doc_string"):
+            g.doc_string = ""
+
+
 def export_bytes(model: ReachabilityNet, meta: dict[str, Any] | None = None) -> bytes:
     """The serialised ONNX model of ``model`` (eval mode), with the model's config and ``meta``
     (prior correction, temperature, card data) as JSON in its metadata (:data:`META_CONFIG`,
@@ -111,6 +123,7 @@ def export_bytes(model: ReachabilityNet, meta: dict[str, Any] | None = None) -> 
                                  dynamic_shapes={"points": {0: n_pts}, "starts": {0: batch}, "goals": {0: batch}},
                                  opset_version=OPSET, dynamo=True, external_data=False, verify=False)
     proto = prog.model_proto
+    _strip_trace(proto)
     for key, value in ((META_FORMAT, MODEL_FORMAT), (META_CONFIG, json.dumps(model.config.to_dict())),
                        (META_META, json.dumps(meta or {}))):
         entry = proto.metadata_props.add()
