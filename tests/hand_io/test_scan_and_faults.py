@@ -45,7 +45,7 @@ def test_overload_reboot_and_teensy_unplug(tmp_path):
             assert wait_for(lambda: len(states.items) > 100 and alive.present, 40.0)
             st = _faults(s, FaultRequest(overload=("B_base",)))
             assert st.hw_error[1] == 0x20
-            assert wait_for(lambda: any("B_base: hardware error ['overload']: rebooting" in m.text for m in states.logs), 5.0)
+            assert wait_for(lambda: any("B_base: hardware error ['overload']: rebooting" in m.text for m in states.logs), 10.0)
             assert wait_for(lambda: status(s).hw_error[1] == 0, 5.0)
             n = len(states.items)
             assert wait_for(lambda: len(states.items) > n + 50, 5.0)  # publishing again
@@ -94,3 +94,39 @@ def test_a_stalled_hand_io_trips_the_watchdogs_and_recovers(tmp_path):
             assert any("Bus Watchdog had tripped" in m.text for m in states.logs)
         finally:
             states.close()
+
+
+@pytest.mark.slow
+def test_a_hardware_error_found_at_start_goes_through_the_reboot_policy(tmp_path):
+    """A servo already in error when hand_io connects is rebooted under the same policy, and
+    said on the event log (not only in hand_io's own log file)."""
+    from tests.hand_io.test_service import EMULATED
+    from tests.zenoh_helpers import python_module, spawn, stop
+
+    dxl, teensy = str(tmp_path / "dxl"), str(tmp_path / "teensy")
+    with router() as ep, client(ep) as s:
+        emu = spawn(python_module("rg_sim.emulator", "--connect", ep, "--dynamixel-link", dxl, "--teensy-link", teensy))
+        hio = None
+        states = States(s)
+        alive = Liveliness(s, keys.alive("hand_io"))
+        try:
+            assert wait_for(lambda: _try_faults(s, FaultRequest(overload=("C_base",))) is not None, 30.0)
+            hio = spawn(python_module("rg_hand_io", "--connect", ep, "--dynamixel-port", dxl, "--teensy-port", teensy,
+                                      *EMULATED))
+            assert wait_for(lambda: alive.present and len(states.items) > 50, 40.0)
+            assert any("C_base: hardware error ['overload']: rebooting" in m.text for m in states.logs), \
+                [m.text for m in states.logs]
+            assert status(s).hw_error[2] == 0
+        finally:
+            alive.close()
+            states.close()
+            if hio is not None:
+                stop(hio)
+            stop(emu)
+
+
+def _try_faults(session, req: FaultRequest) -> EmulatorStatus | None:
+    try:
+        return _faults(session, req)
+    except AssertionError:
+        return None

@@ -116,7 +116,7 @@ class HandIo:
     def connect(self) -> None:
         """Open and configure both devices (raises DeviceError)."""
         self.bus.open()
-        self.bus.configure()
+        self.bus.configure(on_hw_error=lambda joint, bits: self._apply_reboot_policy(joint, bits, self.clock()))
         ack = self.board.open()
         log.info("Teensy: protocol %d, firmware %d.%d, %d channels, watchdog %d ms", ack.version, ack.fw_major,
                  ack.fw_minor, ack.n_channels, ack.watchdog_ms)
@@ -198,6 +198,17 @@ class HandIo:
                 self._last_goals = None
                 return
 
+    def _apply_reboot_policy(self, joint: str, bits: int, now: float) -> None:
+        """Say that ``joint`` is rebooted for ``bits``, or raise DeviceError when the policy
+        refuses (a second error within its window). Run-time polls and the check at (re)connect
+        go through here alike: a reconnect does not reset the policy."""
+        names = hw.hw_error_names(bits)
+        if self.policy.decide(joint, now) == "fault":
+            raise DeviceError(f"{joint}: hardware error {names} again within {self.policy.window_s} s "
+                              "(torque stays off; fix the cause, then restart hand_io)")
+        self.node.log_event("warning", f"{joint}: hardware error {names}: rebooting it (policy: once per "
+                                       f"{self.policy.window_s} s)")
+
     def check_hw_errors(self, now: float) -> None:
         errors = self.bus.read_hw_errors()
         if errors is None:
@@ -208,12 +219,7 @@ class HandIo:
             # status packet of another instruction can pass for one poll's answer)
             if not bits or seen.get(joint) != bits:
                 continue
-            names = hw.hw_error_names(bits)
-            if self.policy.decide(joint, now) == "fault":
-                raise DeviceError(f"{joint}: hardware error {names} again within {self.policy.window_s} s "
-                                  "(torque stays off; fix the cause, then restart hand_io)")
-            self.node.log_event("warning", f"{joint}: hardware error {names}: rebooting it (policy: once per "
-                                           f"{self.policy.window_s} s)")
+            self._apply_reboot_policy(joint, bits, now)
             self.bus.reboot(joint)
             self.bus.hold(joint)
             self._hw_seen = {}

@@ -8,7 +8,7 @@ import logging
 import os
 import time
 from pathlib import Path
-from typing import Protocol
+from typing import Callable, Protocol
 
 import dynamixel_sdk as sdk
 import dynamixel_sdk.port_handler as sdk_port
@@ -33,7 +33,7 @@ class DeviceError(RuntimeError):
 
 class MotorBus(Protocol):
     def open(self) -> None: ...
-    def configure(self) -> None: ...
+    def configure(self, on_hw_error: Callable[[str, int], None] | None = None) -> None: ...
     def write_goals(self, goals: dict[str, int]) -> bool: ...
     def read(self) -> dict[str, ServoReading] | None: ...
     def read_hw_errors(self) -> dict[str, int] | None: ...
@@ -177,14 +177,17 @@ class DynamixelBus:
             self._retry(self._w1, joint, Reg.TORQUE_ENABLE, 1)
         self._retry(self._w1, joint, Reg.BUS_WATCHDOG, d.bus_watchdog_ms // hw.WATCHDOG_UNIT_MS)
 
-    def configure(self) -> None:
+    def configure(self, on_hw_error: Callable[[str, int], None] | None = None) -> None:
         """Ping and check the models; return delay, operating mode, profile, gains; torque on
         (warm start: a servo already under torque with the configured mode and return delay
-        keeps its goal); Bus Watchdog armed."""
+        keeps its goal); Bus Watchdog armed. A servo with a hardware error is rebooted first;
+        ``on_hw_error(joint, bits)`` is told before (it may raise DeviceError to refuse)."""
         self.ping_all()
         for joint in self.ids:
             err = self._retry(self._r, joint, Reg.HARDWARE_ERROR_STATUS, 1)
             if err:
+                if on_hw_error is not None:
+                    on_hw_error(joint, err)
                 log.warning("%s: hardware error %s at start: rebooting it", joint, hw.hw_error_names(err))
                 self.reboot(joint)
             warm = bool(self._retry(self._r, joint, Reg.TORQUE_ENABLE, 1)
