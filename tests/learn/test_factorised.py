@@ -100,6 +100,9 @@ def test_shipped_unified_model_scores_equal_uncached_within_1e5():
 
 
 def test_zero_subnormals_and_load_model(tmp_path):
+    # an in-process planner test before this one may have turned on flushing (the service does):
+    # then the subnormals below would be stored as 0 already
+    torch.set_flush_denormal(False)
     torch.manual_seed(0)
     model = ReachabilityNet(ModelConfig(n_points=16, point_widths=(8,), head_widths=(4,)))
     with torch.no_grad():
@@ -149,7 +152,7 @@ def test_planner_with_the_shipped_model_unchanged_by_the_speed_ups():
     plain = registry.load_scorer("unified", factorised=False)
     start = Pose.of([0, 0, 0], [1, 0, 0, 0])
     goal = Pose.of([0.004, -0.003, 0.002], [math.cos(math.pi / 4), 0, 0, math.sin(math.pi / 4)])
-    cfg = dataclasses.replace(PlannerConfig(), restarts=4)
+    cfg = dataclasses.replace(PlannerConfig(), restarts=4, direct_connect_first=False, shortcut=False)
     ref_cfg = dataclasses.replace(cfg, batch_directions=False, first_steps=None, reuse_scores=False, robust_pruning=False)
     for seed in (0, 1):
         a = plan(start, goal, fast, "cube", cfg, seed=seed)

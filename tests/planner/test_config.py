@@ -21,7 +21,7 @@ def test_defaults_are_the_facts_sheet_values():
     assert c.robust_pos_m == 0.005 and c.robust_rot_rad == pytest.approx(math.radians(15))
     assert c.directions == DIRECTIONS == ("weighted", "rotation", "translation")
     assert 0.0 < c.p_reject < 1.0
-    assert c.direct_connect_first is False  # Algorithm 1 has no direct check
+    assert c.direct_connect_first is True and c.shortcut is True  # ours (issue 20), not Algorithm 1
     assert c.max_path_edges == 8
 
 

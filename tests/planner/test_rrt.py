@@ -350,3 +350,42 @@ def test_stop_after_found_returns_the_first_path_of_the_restarts():
     assert not alone.found and len(alone.restarts) == 6  # nothing found: every restart runs
     with pytest.raises(ValueError):
         PlannerConfig(stop_after_found=0)
+
+
+def _is_subsequence(short, long) -> bool:
+    it = iter(rows(long))
+    return all(any(np.allclose(p, q, atol=1e-12) for q in it) for p in rows(short))
+
+
+def test_shortcut_skips_waypoints_only_along_reachable_edges():
+    """With a classifier whose reachable set is known (rotation < 40 deg, translation < 1 cm),
+    the shortcut path keeps the tree path's waypoints in order, every edge stays reachable, its
+    minimum score does not drop, and it never has fewer edges than the 40 deg limit allows."""
+    shortcut = dataclasses.replace(FAST, shortcut=True)
+    saved = 0
+    for start, goal in random_queries(12, seed=3, min_rot_rad=math.radians(100), max_rot_rad=math.radians(170)):
+        a = plan(start, goal, REACH, None, FAST, seed=1)
+        b = plan(start, goal, REACH, None, shortcut, seed=1)
+        assert a.found and b.found
+        assert_valid_path(b, start, goal)
+        assert _is_subsequence(b.waypoints, a.waypoints)
+        assert min(b.edge_scores) >= min(a.edge_scores)
+        assert len(b.waypoints) - 1 >= math.ceil(quat_angle_between(start.quat, goal.quat) / math.radians(40))
+        saved += len(a.waypoints) - len(b.waypoints)
+    assert saved > 0  # the tree's paths do have skippable waypoints
+
+
+def test_shortcut_with_everything_reachable_is_one_edge():
+    start, goal = cube_quarter_turn()
+    r = plan(start, goal, ConstantScorer(0.9), None, dataclasses.replace(FAST, shortcut=True), seed=0)
+    assert r.found and r.waypoints == (start, goal) and r.edge_scores == (0.9,)
+
+
+def test_shortcut_robust_copies_never_lower_the_ranking_minimum():
+    start, goal = cube_quarter_turn()
+    cfg = dataclasses.replace(FAST, robust_copies=10)
+    a = plan(start, goal, SmoothScorer(), None, cfg, seed=2)
+    b = plan(start, goal, SmoothScorer(), None, dataclasses.replace(cfg, shortcut=True), seed=2)
+    assert a.found and b.found and len(b.waypoints) <= len(a.waypoints)
+    assert min(b.edge_scores) >= min(a.edge_scores)
+    assert all(s > cfg.threshold for s in b.nominal_edge_scores)

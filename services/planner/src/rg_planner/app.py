@@ -257,6 +257,12 @@ def add_args(p: argparse.ArgumentParser) -> None:
                    help="an edge is reachable when its score is above this (default: %(default)s)")
     g.add_argument("--batch-directions", action=argparse.BooleanOptionalAction, default=PlannerConfig().batch_directions,
                    help="score all expansion directions in one classifier call (same result, fewer calls; default: on)")
+    g.add_argument("--direct-first", action=argparse.BooleanOptionalAction, default=PlannerConfig().direct_connect_first,
+                   help="score start -> goal first and answer the 1-edge path when it is reachable (not in Algorithm 1; "
+                        "default: on)")
+    g.add_argument("--shortcut", action=argparse.BooleanOptionalAction, default=PlannerConfig().shortcut,
+                   help="skip the found path's waypoints whose bypassing edge is rated reachable and no worse than the "
+                        "edges it replaces (not in Algorithm 1; default: on)")
     g.add_argument("--runtime", choices=RUNTIMES, default=None,
                    help="inference runtime of the learned scorer: torch (.pt models) or onnx (.onnx models, ONNX "
                         "Runtime, no torch needed; the planner image's); default: torch when installed, else onnx")
@@ -277,7 +283,8 @@ def add_args(p: argparse.ArgumentParser) -> None:
 def service_config_from_args(args: argparse.Namespace) -> ServiceConfig:
     """Raises ValueError with the offending option's message."""
     planner = replace(PlannerConfig(), restarts=args.restarts, robust_copies=ROBUST_COPIES_ON if args.robust else 0,
-                      threshold=args.threshold, batch_directions=args.batch_directions)
+                      threshold=args.threshold, batch_directions=args.batch_directions,
+                      direct_connect_first=args.direct_first, shortcut=args.shortcut)
     return ServiceConfig(workers=args.workers, max_timeout_s=args.max_timeout_s, trace_max_nodes=args.trace_max_nodes,
                          publish_events=not args.no_events, check_feasibility=args.feasibility_check, planner=planner,
                          feasible_candidates=args.feasible_candidates)

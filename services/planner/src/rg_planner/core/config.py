@@ -54,10 +54,15 @@ class PlannerConfig:
     """A new node within this eq. 1 distance of the goal *is* the goal (no goal check needed)."""
 
     # --- outside Algorithm 1 -------------------------------------------------------------------
-    direct_connect_first: bool = False
-    """Score start -> goal before the loop and return the 1-edge path when reachable. Off:
-    Algorithm 1 has no such step (its shortest path is 2 edges, matching their code's accepted
-    path lengths of 2..8); their code does check but then discards 1-edge paths."""
+    direct_connect_first: bool = True
+    """Score start -> goal before the loop and return the 1-edge path when reachable (ours, issue
+    20: a goal the controller reaches alone needs no waypoints; 1 pair). False: Algorithm 1 as
+    written (its shortest path is 2 edges, matching their code's accepted path lengths of 2..8;
+    their code does check but then discards 1-edge paths)."""
+    shortcut: bool = True
+    """After ranking, skip the winning path's waypoints whose bypassing edge the classifier rates
+    reachable and no worse than the edges it replaces (``rrt._shortcut``; ours, issue 20: every
+    waypoint is one more chance to stop short). False: the tree's path as found."""
     max_path_edges: int | None = 8
     """Goal connections that would give a longer path are not taken (the search goes on), and
     nodes too deep to lead to such a connection are not chosen as p_near. their code: paths over

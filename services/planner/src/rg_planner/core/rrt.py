@@ -22,7 +22,9 @@ it dropped, so the tree and the path are what the sequential algorithm gives. At
 ``len(directions) + 1`` calls per iteration (2 with ``batch_directions``).
 
 Where the paper leaves room (see PlannerConfig for the values):
-- no direct start -> goal check before the loop (Algorithm 1 has none; ``direct_connect_first``);
+- a direct start -> goal check before the loop (Algorithm 1 has none; ``direct_connect_first``,
+  on by default since issue 20) and the found path shortcut where the classifier allows
+  (``shortcut``; not in Algorithm 1 either);
 - a rejected candidate uses up its iteration (line 8 is ``continue``), although the text says
   "resample";
 - "reachable" is ``score > threshold`` (lines 13, 15), strictly;
@@ -67,6 +69,8 @@ _STEP_COUNT_SLACK = 1e-9
 """Guards ceil() against a fraction that is an exact multiple of the step up to rounding."""
 _INITIAL_CAPACITY = 256
 ROOT_PARENT = -1
+_SHORTCUT_STREAM = 0x5C
+"""Random stream (beside the query seed) for the robust copies of shortcut edges."""
 
 
 # ------------------------------------------------------------------------------ results
@@ -537,6 +541,44 @@ def _rank_restarts(runs: list[_Run], seqs: list[np.random.SeedSequence], score: 
     return ranking, pruned
 
 
+def _shortcut(path: np.ndarray, nominal: np.ndarray, ranking: np.ndarray, score: _CountingScorer,
+              cfg: PlannerConfig, rng: np.random.Generator) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """Skip waypoints the classifier says need not be visited: from each kept waypoint ``i``
+    (the start first), jump to the farthest later waypoint ``j`` whose direct edge scores above
+    the threshold and at least the lowest nominal score of the edges it replaces, and whose
+    ranking score (robust copies as for found paths) is at least the lowest ranking score of the
+    replaced edges; so the path's minimum score never drops. All direct edges are scored in one
+    call (at most 28 pairs for an 8-edge path); robust copies only for edges tried as shortcuts.
+    Returns the new path with its nominal and ranking scores per edge (shortcut edges carry their
+    own scores)."""
+    n = path.shape[0]
+    if n <= 2:
+        return path, nominal, ranking
+    ii, jj = np.triu_indices(n, k=2)
+    direct = dict(zip(zip(ii.tolist(), jj.tolist()), score(path[ii], path[jj]).tolist()))
+    keep, new_nominal, new_ranking = [0], [], []
+    i = 0
+    while i < n - 1:
+        for j in range(n - 1, i + 1, -1):
+            s = direct[(i, j)]
+            if not (s > cfg.threshold and s >= float(nominal[i:j].min())):
+                continue
+            edge = path[[i, j]]
+            robust = (_robust_scores(edge, np.array([s]), score, cfg, rng)[0] if cfg.robust_copies
+                      else np.array([s]))
+            if float(robust[0]) >= float(ranking[i:j].min()):
+                new_nominal.append(s)
+                new_ranking.append(float(robust[0]))
+                break
+        else:
+            j = i + 1
+            new_nominal.append(float(nominal[i]))
+            new_ranking.append(float(ranking[i]))
+        keep.append(j)
+        i = j
+    return path[keep], np.array(new_nominal), np.array(new_ranking)
+
+
 def _rank_key(scores: np.ndarray, index: int) -> tuple[float, int, int]:
     return (-float(scores.min()), int(scores.shape[0]), index)
 
@@ -582,7 +624,7 @@ def plan(start: Pose, goal: Pose, scorer: Scorer, cloud: Any = None, config: Pla
         # no motion: score 1 by definition (the classifier never saw such pairs; data generation
         # skips pairs already within tolerance)
         return _one_edge(start, goal, start_row, goal_row, 1.0, 0, float(clock() - t0))
-    if cfg.direct_connect_first:  # not in Algorithm 1: off by default
+    if cfg.direct_connect_first:  # not in Algorithm 1
         direct = float(counter(start_row[None, :], goal_row[None, :])[0])
         if direct > cfg.threshold:
             return _one_edge(start, goal, start_row, goal_row, direct, 1, float(clock() - t0))
@@ -619,12 +661,15 @@ def plan(start: Pose, goal: Pose, scorer: Scorer, cloud: Any = None, config: Pla
     scores: tuple[float, ...] = ()
     nominal: tuple[float, ...] = ()
     if best is not None:
-        path = runs[best].path
-        assert path is not None and runs[best].scores is not None
+        path, path_nominal, path_ranking = runs[best].path, runs[best].scores, ranking[best]
+        assert path is not None and path_nominal is not None and path_ranking is not None
+        if cfg.shortcut:
+            path, path_nominal, path_ranking = _shortcut(path, path_nominal, path_ranking, counter, cfg,
+                                                         np.random.default_rng([int(seed), _SHORTCUT_STREAM]))
         middle = tuple(Pose.of(row[POS], row[QUAT]) for row in path[1:-1])
         waypoints = (start,) + middle + (goal,)
-        scores = tuple(float(s) for s in ranking[best])  # type: ignore[union-attr]
-        nominal = tuple(float(s) for s in runs[best].scores)
+        scores = tuple(float(s) for s in path_ranking)
+        nominal = tuple(float(s) for s in path_nominal)
     return PlanResult(
         found=best is not None, waypoints=waypoints, edge_scores=scores, nominal_edge_scores=nominal,
         iterations=sum(s.iterations for s in stats), nodes=sum(s.nodes for s in stats),
