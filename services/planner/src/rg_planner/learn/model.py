@@ -47,11 +47,9 @@ the same split (runs of 2026-12-13, noted in issue 5).
 
 from __future__ import annotations
 
-import hashlib
 import itertools
 import math
 import os
-from collections import OrderedDict
 from collections.abc import Callable
 from dataclasses import asdict, dataclass, field
 from pathlib import Path
@@ -61,7 +59,7 @@ import numpy as np
 import torch
 from torch import nn
 
-from rg_planner.learn.clouds import CLOUD_CACHE_SIZE, farthest_point_sample
+from rg_planner.learn.clouds import ResampledClouds, checked_pairs, farthest_point_sample
 from rg_planner.learn.clouds import default_cloud_provider as _default_cloud_provider
 
 INPUT_SCALE_M = 0.05
@@ -441,7 +439,7 @@ class LearnedScorer:
     factorised: bool = True
     """Score with :class:`FactorisedNet` (the same network, its first layer factorised per pose;
     ~1e-6 from ``model.probability``); False: ``model.probability``."""
-    _cache: OrderedDict = field(default_factory=OrderedDict, init=False, repr=False)
+    _clouds: ResampledClouds = field(init=False, repr=False)
 
     def __post_init__(self) -> None:
         from rg_planner.learn.prior import PriorCorrection
@@ -451,40 +449,21 @@ class LearnedScorer:
         if self.batch_size < 1:
             raise ValueError("batch_size must be positive")
         self.prior = PriorCorrection.from_dict(self.meta.get("prior_correction")) if self.use_prior else None
+        self._clouds = ResampledClouds(
+            self.n_points, lambda pts: torch.as_tensor(pts, dtype=torch.float32, device=self.device), self.cloud_provider)
 
     @property
     def n_points(self) -> int:
         return self.model.config.n_points
 
-    def _key(self, cloud: Any) -> tuple:
-        if isinstance(cloud, str):
-            return ("name", cloud)
-        arr = np.ascontiguousarray(np.asarray(cloud, dtype=float))
-        return ("array", arr.shape, hashlib.sha1(arr.tobytes()).hexdigest())
-
     def prepare(self, cloud: Any) -> torch.Tensor:
         """The cloud resampled to ``n_points`` as a float32 tensor on the device (cached)."""
-        key = self._key(cloud)
-        hit = self._cache.get(key)
-        if hit is not None:
-            self._cache.move_to_end(key)
-            return hit
-        pts = self.cloud_provider(cloud) if isinstance(cloud, str) else np.asarray(cloud, dtype=float)
-        t = torch.as_tensor(farthest_point_sample(pts, self.n_points), dtype=torch.float32, device=self.device)
-        self._cache[key] = t
-        while len(self._cache) > CLOUD_CACHE_SIZE:
-            self._cache.popitem(last=False)
-        return t
+        return self._clouds.get(cloud)
 
     def score(self, cloud: Any, starts: np.ndarray, goals: np.ndarray, prior_object: str | None = None) -> np.ndarray:
         """Probabilities; with a prior correction, that of ``prior_object`` (default: the cloud's
         name when it is one, else the correction for clouds of no known object)."""
-        starts = np.ascontiguousarray(starts, dtype=float)
-        goals = np.ascontiguousarray(goals, dtype=float)
-        if starts.ndim != 2 or starts.shape[1] != 7 or starts.shape != goals.shape:
-            raise ValueError(f"starts and goals must both be (N, 7), got {starts.shape} and {goals.shape}")
-        if not (np.all(np.isfinite(starts)) and np.all(np.isfinite(goals))):
-            raise ValueError("poses must be finite")
+        starts, goals = checked_pairs(starts, goals)
         pts = self.prepare(cloud)
         n = starts.shape[0]
         out = np.empty(n, dtype=float)

@@ -15,10 +15,8 @@ correction) are JSON in its metadata (:data:`META_CONFIG`, :data:`META_META`).
 
 from __future__ import annotations
 
-import hashlib
 import json
 import os
-from collections import OrderedDict
 from collections.abc import Callable
 from pathlib import Path
 from typing import Any
@@ -26,7 +24,7 @@ from typing import Any
 import numpy as np
 import onnxruntime as ort
 
-from rg_planner.learn.clouds import CLOUD_CACHE_SIZE, default_cloud_provider, farthest_point_sample
+from rg_planner.learn.clouds import ResampledClouds, checked_pairs, default_cloud_provider
 from rg_planner.learn.prior import PriorCorrection
 
 ONNX_SUFFIX = ".onnx"
@@ -79,31 +77,16 @@ class OnnxScorer:
         self.name = name or (Path(model).stem if not isinstance(model, bytes) else "")
         self.use_prior = use_prior
         self.prior = PriorCorrection.from_dict(self.meta.get("prior_correction")) if use_prior else None
-        self._cache: OrderedDict = OrderedDict()
+        self._clouds = ResampledClouds(self.n_points, lambda pts: np.ascontiguousarray(pts, dtype=np.float32),
+                                       cloud_provider)
 
     @property
     def n_points(self) -> int:
         return int(self.config["n_points"])
 
-    def _key(self, cloud: Any) -> tuple:
-        if isinstance(cloud, str):
-            return ("name", cloud)
-        arr = np.ascontiguousarray(np.asarray(cloud, dtype=float))
-        return ("array", arr.shape, hashlib.sha1(arr.tobytes()).hexdigest())
-
     def prepare(self, cloud: Any) -> np.ndarray:
         """The cloud resampled to ``n_points`` as float32 ``(n_points, 3)`` (cached)."""
-        key = self._key(cloud)
-        hit = self._cache.get(key)
-        if hit is not None:
-            self._cache.move_to_end(key)
-            return hit
-        pts = self.cloud_provider(cloud) if isinstance(cloud, str) else np.asarray(cloud, dtype=float)
-        arr = np.ascontiguousarray(farthest_point_sample(pts, self.n_points), dtype=np.float32)
-        self._cache[key] = arr
-        while len(self._cache) > CLOUD_CACHE_SIZE:
-            self._cache.popitem(last=False)
-        return arr
+        return self._clouds.get(cloud)
 
     def logits(self, points: np.ndarray, starts: np.ndarray, goals: np.ndarray) -> np.ndarray:
         """The network's logits (float32) of one batch: ``points`` ``(P, 3)``, poses ``(B, 7)``."""
@@ -115,12 +98,7 @@ class OnnxScorer:
     def score(self, cloud: Any, starts: np.ndarray, goals: np.ndarray, prior_object: str | None = None) -> np.ndarray:
         """Probabilities; with a prior correction, that of ``prior_object`` (default: the cloud's
         name when it is one, else the correction for clouds of no known object)."""
-        starts = np.ascontiguousarray(starts, dtype=float)
-        goals = np.ascontiguousarray(goals, dtype=float)
-        if starts.ndim != 2 or starts.shape[1] != 7 or starts.shape != goals.shape:
-            raise ValueError(f"starts and goals must both be (N, 7), got {starts.shape} and {goals.shape}")
-        if not (np.all(np.isfinite(starts)) and np.all(np.isfinite(goals))):
-            raise ValueError("poses must be finite")
+        starts, goals = checked_pairs(starts, goals)
         pts = self.prepare(cloud)
         n = starts.shape[0]
         out = np.empty(n, dtype=float)
