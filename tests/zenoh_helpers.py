@@ -64,6 +64,25 @@ def spawn(argv: Sequence[str], **kw) -> subprocess.Popen:
     return subprocess.Popen(list(argv), stdout=subprocess.PIPE, stderr=subprocess.STDOUT, text=True, start_new_session=True, **kw)
 
 
+def read_until(proc: subprocess.Popen, text: str, timeout_s: float) -> list[str]:
+    """The lines ``proc`` (started by :func:`spawn`) prints until one contains ``text``, it ends
+    or ``timeout_s`` passes (checked between lines: a silent process blocks the read)."""
+    lines: list[str] = []
+    deadline = time.monotonic() + timeout_s
+    while time.monotonic() < deadline:
+        line = proc.stdout.readline()
+        if not line:
+            break
+        lines.append(line)
+        if text in line:
+            break
+    return lines
+
+
+ALL_ALIVE = "all services alive"
+"""What ``rg up`` prints once every service's liveliness token is seen."""
+
+
 def python_module(module: str, *args: str) -> list[str]:
     return [sys.executable, "-m", module, *args]
 

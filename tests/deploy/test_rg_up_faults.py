@@ -9,12 +9,11 @@ import signal
 import socket
 import subprocess
 import sys
-import time
 
 import pytest
 
 from rg_stack.launcher import endpoint_taken
-from tests.zenoh_helpers import endpoint, free_port, python_module, spawn, stop, wait_for
+from tests.zenoh_helpers import ALL_ALIVE, endpoint, free_port, python_module, spawn, stop, wait_for, read_until
 
 
 def _gone(pid: int) -> bool:
@@ -29,16 +28,8 @@ def _gone(pid: int) -> bool:
 def test_children_of_rg_up_die_with_it_under_sigkill():
     ep = endpoint(free_port())
     up = spawn(python_module("rg_stack", "up", "--only", "sim", "--listen", ep, "--log-level", "WARNING"))
-    lines: list[str] = []
     try:
-        deadline = time.monotonic() + 60
-        while time.monotonic() < deadline:
-            line = up.stdout.readline()
-            if not line:
-                break
-            lines.append(line)
-            if "all services alive" in line:
-                break
+        lines = read_until(up, ALL_ALIVE, 60)
         pids = [int(p) for p in re.findall(r"\(pid (\d+)\)", "".join(lines))]
         assert len(pids) == 2, "".join(lines)  # router + sim, each in its own session
         assert endpoint_taken(ep)

@@ -30,7 +30,7 @@ from rg_common.messages import (ManipulateReply, ManipulateRequest, ObjectPose, 
 from rg_common.zconfig import make_config
 from rg_stack import secure
 from rg_stack.clients import ServiceError, call
-from tests.zenoh_helpers import free_port, python_module, spawn, stop
+from tests.zenoh_helpers import ALL_ALIVE, free_port, python_module, spawn, stop, read_until
 
 pytestmark = pytest.mark.slow
 
@@ -75,17 +75,9 @@ def secured(tmp_path_factory):
     port = free_port()
     ep = f"tls/localhost:{port}"
     up = spawn(python_module("rg_stack", "up", "--secure", str(certs), "--listen", ep, "--log-level", "WARNING"))
-    lines: list[str] = []
     try:
-        deadline = time.monotonic() + 90
-        while time.monotonic() < deadline:
-            line = up.stdout.readline()
-            if not line:
-                break
-            lines.append(line)
-            if "all services alive" in line:
-                break
-        assert any("all services alive" in ln for ln in lines), "".join(lines)
+        lines = read_until(up, ALL_ALIVE, 90)
+        assert any(ALL_ALIVE in ln for ln in lines), "".join(lines)
         with zenoh.open(_cfg(certs, "client", ep)) as s:
             rep = call(s, keys.srv_sim_reset(), ResetRequest("cube", Pose.identity()), ResetReply, 60.0)
             assert rep.ok

@@ -10,7 +10,7 @@ import sys
 import time
 
 from rg_stack.launcher import plan_stack
-from tests.zenoh_helpers import CLIENTS, python_module, spawn, stop, wait_for
+from tests.zenoh_helpers import ALL_ALIVE, CLIENTS, python_module, spawn, stop, wait_for, read_until
 
 DEFAULT_EP = "tcp/127.0.0.1:7447"
 
@@ -31,17 +31,9 @@ def _pid_alive(pid: int) -> bool:
 @pytest.mark.slow
 def test_rg_up_tokens_seen_by_outside_client_and_sigterm_leaves_nothing_behind():
     up = spawn(python_module("rg_stack", "up", "--only", "tracker"))
-    lines: list[str] = []
     try:
-        deadline = time.monotonic() + 60
-        while time.monotonic() < deadline:
-            line = up.stdout.readline()
-            if not line:
-                break
-            lines.append(line)
-            if "all services alive" in line:
-                break
-        assert any("all services alive" in ln for ln in lines), "".join(lines)
+        lines = read_until(up, ALL_ALIVE, 60)
+        assert any(ALL_ALIVE in ln for ln in lines), "".join(lines)
         pids = [int(p) for p in re.findall(r"\(pid (\d+)\)", "".join(lines))]
         assert len(pids) == 2  # router + tracker
         out = subprocess.run([sys.executable, str(CLIENTS / "plain_client.py"), DEFAULT_EP, "tokens", "rg/rg3/alive/*"],
