@@ -24,9 +24,10 @@ The same problem for every planner:
   = 5 mm per axis (the reorientations of the paper's tasks; seeded, the same pairs for every planner).
 
 Reported per object and planner: found rate, path edges (median), time (median over all
-queries, and over found ones), classifier calls. Executed success needs the controller in the
-sim (``execute_path`` is the hook; ``--execute`` is not implemented here: the lead's
-``rg eval`` runs waypoint paths).
+queries, and over found ones), classifier calls, and with ``--execute`` the executed success:
+every found path driven by the controller in the sim as ``rg eval`` runs a planner trial
+(:func:`execute_path`; the protocol's randomisation, the same draw for every planner on a
+pair; a query without a path counts as a failure).
 """
 
 from __future__ import annotations
@@ -166,10 +167,32 @@ def run_ompl(kind: str, start: np.ndarray, goal: np.ndarray, edge: EdgeTest, fea
     return {"found": found, "edges": len(wps) - 1 if found else None, "time_s": dt, "waypoints": wps}
 
 
-def execute_path(object_name: str, waypoints: list[np.ndarray], seed: int) -> bool | None:
-    """Hook for executed success: run the waypoints with the controller in the sim and say whether
-    the goal was reached. Not implemented here (``rg eval`` runs waypoint paths); None = not run."""
-    return None
+def execute_path(object_name: str, pair: int, start: np.ndarray, goal: np.ndarray, waypoints: list[np.ndarray],
+                 seed: int) -> dict:
+    """Executed success: the path's waypoints driven by the controller in the batch sim, exactly
+    as ``rg eval`` runs a planner trial (``rg_lab.eval.execution.run_trial``: the evaluation
+    protocol's randomisation, drawn per pair so that every planner's path meets the same
+    physics; the tracked pose late and noisy; success judged on the true pose when the
+    controller's run ends; no re-planning). ``success`` is None when the sim's grasp at the
+    start failed (the pair says nothing about the path)."""
+    from dataclasses import asdict
+
+    from rg_lab.eval.execution import run_trial
+    from rg_lab.eval.protocol import FinalApproach, Randomisation
+    from rg_lab.eval.trials import trial_perturbation
+
+    def pose(row: np.ndarray) -> dict:
+        return {"pos_m": [float(v) for v in row[:3]], "quat_wxyz": [float(v) for v in row[3:]]}
+
+    randomisation = Randomisation()
+    job = {"key": f"{object_name}/{pair}", "object": object_name, "pair": pair, "repeat": 0, "condition": "path",
+           "plan_found": True, "start": pose(start), "goal": pose(goal), "waypoints": [pose(w) for w in waypoints[1:]],
+           "randomisation": randomisation.to_dict(), "final_approach": asdict(FinalApproach(enabled=False)),
+           "perturbation": asdict(trial_perturbation(randomisation, object_name, pair, 0, seed)),
+           "steps_per_waypoint": 600, "on_waypoint_failure": "next", "controller": {}, "replan": None}
+    row = run_trial(job)
+    return {"success": bool(row["success"]) if row["grasp_ok"] else None, "pos_error_m": row["pos_error_m"],
+            "orientation_error": row["orientation_error"], "steps": row["steps"], "termination": row["termination"]}
 
 
 def summarise(rows: list[dict]) -> dict:
@@ -180,7 +203,19 @@ def summarise(rows: list[dict]) -> dict:
             "time_median_s": float(np.median(t_all)) if rows else None,
             "time_found_median_s": float(np.median([r["time_s"] for r in found])) if found else None,
             "classifier_calls_median": float(np.median([r["calls"] for r in rows])) if rows else None,
-            "executed": None}
+            **_executed(rows)}
+
+
+def _executed(rows: list[dict]) -> dict:
+    """Executed success over the queries (a query without a path counts as a failure; a query
+    whose start the sim could not grasp is left out of the count)."""
+    runs = [r for r in rows if r.get("executed") != "not run"]
+    if not runs:
+        return {"executed_success": None, "executed_queries": 0}
+    counted = [r for r in runs if not (r["found"] and r["executed"]["success"] is None)]
+    ok = sum(1 for r in counted if r["found"] and r["executed"]["success"])
+    return {"executed_success": ok, "executed_queries": len(counted),
+            "executed_rate": ok / len(counted) if counted else None}
 
 
 def main(argv: list[str] | None = None) -> int:
@@ -198,6 +233,9 @@ def main(argv: list[str] | None = None) -> int:
     p.add_argument("--min-rot-deg", type=float, default=45.0)
     p.add_argument("--max-rot-deg", type=float, default=135.0)
     p.add_argument("--max-shift-m", type=float, default=0.005)
+    p.add_argument("--execute", action="store_true",
+                   help="also drive every found path with the controller in the sim (executed success, as rg eval runs "
+                        "a planner trial; ~5-20 s per path)")
     p.add_argument("--json", metavar="PATH", help="write the results here")
     a = p.parse_args(argv)
     objects = [o for o in a.objects.split(",") if o]
@@ -235,16 +273,23 @@ def main(argv: list[str] | None = None) -> int:
                 else:
                     r = run_ompl(kind, s, g, edge, feasible, a.budget_s, a.seed + i)
                 r["calls"] = edge.calls
-                r["executed"] = execute_path(obj, r["waypoints"], a.seed + i) if r["found"] else None
+                if not a.execute:
+                    r["executed"] = "not run"
+                elif r["found"]:
+                    r["executed"] = execute_path(obj, i, s, g, r["waypoints"], a.seed)
+                else:
+                    r["executed"] = None
                 del r["waypoints"]
                 per[kind].append(r)
         results["objects"][obj] = {k: summarise(v) for k, v in per.items()}
         results.setdefault("queries", {})[obj] = {k: [{"found": r["found"], "edges": r["edges"], "time_s": round(r["time_s"], 4),
-                                                      "calls": r["calls"]} for r in v] for k, v in per.items()}
+                                                      "calls": r["calls"], "executed": r["executed"]} for r in v]
+                                                  for k, v in per.items()}
         results["objects"][obj]["rotation_deg_median"] = float(np.median(np.degrees(
             2 * np.arccos(np.clip(np.abs(np.sum(starts[:, 3:] * goals[:, 3:], axis=1)), 0, 1)))))
         line = "  ".join(f"{k}: {v['found']}/{v['queries']} found, {v['edges_median']} edges, "
                          f"median {v['time_median_s']:.3f} s (found {v['time_found_median_s'] or math.nan:.3f} s)"
+                         + (f", executed {v['executed_success']}/{v['executed_queries']}" if v["executed_queries"] else "")
                          for k, v in results["objects"][obj].items() if isinstance(v, dict))
         print(f"{obj}: {line}", flush=True)
     results["loadavg_after"] = os.getloadavg()

@@ -178,6 +178,22 @@ def test_card_renders_sidecar_metrics_and_limitations(tmp_path):
     assert "`mug`: shipped without a sidecar" in text and "`cube`: sidecar without weights" in text
 
 
+def test_per_kind_shares_and_their_card_table(tmp_path):
+    kinds = ["rotation", "rotation", "goal", "goal", "goal"]
+    y = np.array([1, 0, 1, 0, 0])
+    p = np.array([0.9, 0.8, 0.2, 0.1, 0.95])
+    by = fresh.per_kind_metrics(kinds, y, p, 0.75)
+    assert by["rotation"]["pairs"] == 2 and by["rotation"]["share_above_threshold"] == 1.0
+    assert by["rotation"]["precision"] == 0.5 and by["goal"]["share_above_threshold"] == pytest.approx(1 / 3)
+    assert by["goal"]["precision"] == 0.0 and by["goal"]["recall"] == 0.0
+    m = fresh.fresh_metrics(y, p)
+    m["by_kind"] = by
+    text = "\n".join(card._fresh_section({"threshold": 0.75, "seed": 1, "steps": 600, "distribution": "planner",
+                                           "results": {"cube": m}}, True))
+    assert "the planner's own edges" in text
+    assert "| cube | rotation | 2 | 50.0 % | 100 % | 0.500 |" in text and "| cube | goal | 3 | 33.3 % | 33 % | 0.000 |" in text
+
+
 def test_fresh_metrics_counts_are_consistent():
     y = np.array([1, 0, 1, 1, 0, 0, 1, 0])
     p = np.array([0.9, 0.8, 0.76, 0.2, 0.1, 0.74, 0.75, 0.3])
@@ -215,6 +231,13 @@ def test_fresh_simulates_scores_and_writes_json(trained):
     # the simulated pairs are cached: a second run reuses them and gives the same numbers
     assert fresh.main(argv) == 0
     assert json.loads((models / "cube.fresh.json").read_text())["results"]["cube"] == r
+    # the planner's own edges: another cache folder, the kinds of the pairs reported
+    assert fresh.main(argv + ["--distribution", "planner", "--out", str(root / "planner.json"), "--no-card"]) == 0
+    doc = json.loads((root / "planner.json").read_text())
+    by = doc["results"]["cube"]["by_kind"]
+    assert doc["distribution"] == "planner" and sum(k["pairs"] for k in by.values()) == 4
+    assert set(by) <= {"rotation", "translation", "weighted", "goal", "uniform"}
+    assert (root / "fresh" / f"seed{fresh.DEFAULT_SEED}-pairs4-steps20-planner").is_dir()
 
 
 def test_card_flags_models_trained_on_another_controllers_labels():

@@ -195,8 +195,10 @@ def fresh_state(name: str, folder: Path) -> tuple[dict[str, Any] | None, bool]:
 
 def _fresh_section(fresh: dict[str, Any], current: bool) -> list[str]:
     t = fresh.get("threshold", PLANNER_THRESHOLD)
-    lines = [f"- **Fresh pairs** (simulated after training with pair seed {fresh.get('seed')}, disjoint from the "
-             f"training data's generator seeds; {fresh.get('steps')} control steps; scored at {t}):"]
+    dist = fresh.get("distribution", "uniform")
+    dist_s = "the planner's own edges (`planner_edges`)" if dist == "planner" else "uniform pairs"
+    lines = [f"- **Fresh pairs** ({dist_s}, simulated after training with pair seed {fresh.get('seed')}, disjoint "
+             f"from the training data's generator seeds; {fresh.get('steps')} control steps; scored at {t}):"]
     if not current:
         lines.append("  **stale: these results were measured on other weights (the model was retrained since); "
                      "rerun `fresh.py`.**")
@@ -211,6 +213,18 @@ def _fresh_section(fresh: dict[str, Any], current: bool) -> list[str]:
         lines.append(f"| {o} | {num(r.get('pairs'))} | {num(r.get('positives'))} ({pct(r.get('positives'), r.get('pairs'))}) | "
                      f"{num(r.get('predicted_positive'))} | {num(r.get('precision'))}{ci_s} | {num(r.get('recall'))} | "
                      f"{num(r.get('auc'))} | {r.get('note') or ''} |")
+    kinds = [(o, r["by_kind"]) for o, r in (fresh.get("results") or {}).items() if r.get("by_kind")]
+    if kinds:
+        lines += ["", f"  Per edge kind: share of the candidate edges rated above {t} (what the RRT may take), "
+                      f"precision and recall there:", "",
+                  f"| object | kind | pairs | reached | above {t} | precision | recall | ROC AUC |",
+                  "|---|---|---|---|---|---|---|---|"]
+        for o, by in kinds:
+            for k, r in by.items():
+                share = r.get("share_above_threshold")
+                lines.append(f"| {o} | {k} | {num(r.get('pairs'))} | {pct(r.get('positives'), r.get('pairs'))} | "
+                             f"{'n/a' if share is None else f'{100 * share:.0f} %'} | {num(r.get('precision'))} | "
+                             f"{num(r.get('recall'))} | {num(r.get('auc'))} |")
     return lines + [""]
 
 

@@ -1,7 +1,7 @@
 """Check a trained model on fresh pose pairs simulated after training.
 
     rg lab fresh --model NAME [--object OBJ ...] [--pairs 200] [--seed 12345] \\
-        [--processes 2] [--steps 600] [--out FILE.json] [--cache runs/fresh]
+        [--processes 2] [--steps 600] [--distribution uniform|planner] [--out FILE.json] [--cache runs/fresh]
 
 The issue's acceptance test: on ``--pairs`` fresh pairs per object, the classifier's precision at
 the planner's threshold (0.75) - when it says reachable, does the controller get there?
@@ -18,6 +18,10 @@ the planner's threshold (0.75) - when it says reachable, does the controller get
   ``MAX_ROUNDS`` shards); the first ``--pairs`` in shard order are used.
 * **Scoring**: ``registry.load_scorer`` (the planner's path: the object's seed-0 sampler cloud,
   farthest-point sampled) on (settled start, goal).
+* **Distribution** (``--distribution``): uniform pairs (the facts sheet's) or the planner's own
+  edges (``planner_edges``: steps from feasible tree poses, goal connections, uniform pairs);
+  with the latter the report adds, per edge kind, the share of candidate edges the classifier
+  rates above the threshold, precision and recall there.
 * **Report** per object: pairs, reached (positive rate), number predicted reachable at the
   threshold, precision there with a 95 % Wilson interval, recall, ROC AUC, accuracy, and a note
   when the evidence is thin (few or no pairs predicted reachable, no pair reached, fewer usable
@@ -53,14 +57,17 @@ MIN_USABLE_RATE = 0.2
 
 
 # ------------------------------------------------------------------------ simulation
-def cache_folder(cache: str | Path, seed: int, pairs: int, steps: int) -> Path:
-    return Path(cache) / f"seed{seed}-pairs{pairs}-steps{steps}"
+def cache_folder(cache: str | Path, seed: int, pairs: int, steps: int, distribution: str = "uniform") -> Path:
+    tail = "" if distribution == "uniform" else f"-{distribution}"
+    return Path(cache) / f"seed{seed}-pairs{pairs}-steps{steps}{tail}"
 
 
 def simulate_fresh(object_name: str, pairs: int, seed: int, steps: int, processes: int, folder: str | Path,
-                   log: Callable[[str], None] = print, progress: bool = False, runner=None) -> tuple[PairTable, dict[str, Any]]:
+                   log: Callable[[str], None] = print, progress: bool = False, runner=None,
+                   distribution: str = "uniform") -> tuple[PairTable, dict[str, Any]]:
     """``pairs`` usable episodes of fresh pairs (fewer only if ``MAX_ROUNDS`` shards do not give
-    them) and counts ``{"episodes", "grasp_failures", "unhealthy", "shards"}``."""
+    them) and counts ``{"episodes", "grasp_failures", "unhealthy", "shards", "kinds"}`` (``kinds``:
+    each returned pair's edge kind with the planner distribution, else None)."""
     from rg_lab.data.datagen import DatagenConfig, controller_version, generate, sim_physics
 
     folder = Path(folder)
@@ -70,7 +77,7 @@ def simulate_fresh(object_name: str, pairs: int, seed: int, steps: int, processe
     per = pairs
     for rnd in range(MAX_ROUNDS):
         cfg = DatagenConfig(object_name, shards=rnd + 1, pairs_per_shard=per, rebalance=0, seed=seed, steps=steps,
-                            processes=processes)
+                            processes=processes, distribution=distribution)
         generate(cfg, folder, progress=progress, log=log, physics=physics, ctl_version=ctl, **kw)
         paths = shard_paths(folder, [object_name])[: rnd + 1]
         ds = read_dataset(paths)
@@ -91,7 +98,10 @@ def simulate_fresh(object_name: str, pairs: int, seed: int, steps: int, processe
         "controller_version": ctl,
         "physics": physics,
     }
-    return ds.table.select(np.arange(min(pairs, len(ds)))), counts
+    n = min(pairs, len(ds))
+    kinds = [k for m in ds.metas for k in (m.sampling.get("kinds") or [])]
+    counts["kinds"] = kinds[:n] if len(kinds) == len(ds) else None
+    return ds.table.select(np.arange(n)), counts
 
 
 # ------------------------------------------------------------------------ metrics
@@ -135,15 +145,29 @@ def fresh_metrics(labels: np.ndarray, probs: np.ndarray, threshold: float = PLAN
         "precision@0.5": clean(half["precision"]),
         "recall@0.5": clean(half["recall"]),
         "mean_score": clean(float(probs.mean())) if n else None,
+        "share_above_threshold": clean(pred / n) if n else None,
         "note": "; ".join(notes),
     }
+
+
+def per_kind_metrics(kinds: list[str], labels: np.ndarray, probs: np.ndarray, threshold: float) -> dict[str, Any]:
+    """Per edge kind (planner distribution): pairs, reached, the share the classifier rates above
+    the threshold (how many of the RRT's candidate edges of that kind it lets through), precision
+    and recall there, ROC AUC."""
+    kinds_arr = np.asarray(kinds, dtype=object)
+    out = {}
+    for k in sorted(set(kinds)):
+        sel = kinds_arr == k
+        m = fresh_metrics(np.asarray(labels)[sel], np.asarray(probs)[sel], threshold)
+        out[k] = {key: m[key] for key in ("pairs", "positives", "share_above_threshold", "precision", "recall", "auc")}
+    return out
 
 
 # ------------------------------------------------------------------------ the check
 def check_model(model: str, objects: list[str] | None = None, pairs: int = DEFAULT_PAIRS, seed: int = DEFAULT_SEED,
                 steps: int | None = None, processes: int = 2, cache: str | Path = DEFAULT_CACHE,
                 threshold: float = PLANNER_THRESHOLD, log: Callable[[str], None] = print, progress: bool = False,
-                runner=None) -> dict[str, Any]:
+                runner=None, distribution: str = "uniform") -> dict[str, Any]:
     """Simulate and score; returns the JSON document (not written)."""
     from rg_planner.learn import registry
     from rg_lab.data.datagen import DEFAULT_STEPS
@@ -166,15 +190,19 @@ def check_model(model: str, objects: list[str] | None = None, pairs: int = DEFAU
     if bad:
         raise ValueError(f"{bad} cannot be simulated by datagen (the unseen test object)")
     scorer = registry.load_scorer(str(path))
-    folder = cache_folder(cache, seed, pairs, steps)
+    folder = cache_folder(cache, seed, pairs, steps, distribution)
     results: dict[str, Any] = {}
     ctl = physics = None
     for o in objects:
-        table, counts = simulate_fresh(o, pairs, seed, steps, processes, folder, log=log, progress=progress, runner=runner)
+        table, counts = simulate_fresh(o, pairs, seed, steps, processes, folder, log=log, progress=progress, runner=runner,
+                                       distribution=distribution)
         ctl, physics = counts.pop("controller_version"), counts.pop("physics")
+        kinds = counts.pop("kinds")
         probs = scorer.score(o, table.start, table.goal) if len(table) else np.zeros(0)
         r = fresh_metrics(table.label, probs, threshold, requested=pairs)
         r.update(counts)
+        if kinds is not None:
+            r["by_kind"] = per_kind_metrics(kinds, table.label, probs, threshold)
         results[o] = r
         log(f"{path.stem} on {r['pairs']} fresh {o} pairs: {r['positives']} reached, {r['predicted_positive']} predicted "
             f"reachable at {threshold}, precision {_f(r['precision'])}, recall {_f(r['recall'])}, AUC {_f(r['auc'])}"
@@ -187,6 +215,7 @@ def check_model(model: str, objects: list[str] | None = None, pairs: int = DEFAU
         "seed": seed,
         "training_generator_seeds": train_seeds,
         "pairs_requested": pairs,
+        "distribution": distribution,
         "steps": steps,
         "controller_version": ctl,
         "controller_matches_training": None if not train_ctl else ctl in train_ctl,
@@ -209,7 +238,7 @@ def merge_write(doc: dict[str, Any], out: Path) -> dict[str, Any]:
             old = json.loads(out.read_text())
         except ValueError:
             old = None
-    same = ("model_sha256", "threshold", "seed", "pairs_requested", "steps", "controller_version")
+    same = ("model_sha256", "threshold", "seed", "pairs_requested", "steps", "controller_version", "distribution")
     if old and all(old.get(k) == doc.get(k) for k in same):
         doc = {**doc, "results": {**(old.get("results") or {}), **doc["results"]}}
     out.parent.mkdir(parents=True, exist_ok=True)
@@ -228,6 +257,9 @@ def main(argv: list[str] | None = None) -> int:
     p.add_argument("--processes", type=int, default=2)
     p.add_argument("--steps", type=int, default=None, help="control-step budget per episode (default: datagen's)")
     p.add_argument("--threshold", type=float, default=PLANNER_THRESHOLD)
+    p.add_argument("--distribution", choices=("uniform", "planner"), default="uniform",
+                   help="fresh pairs as datagen draws them: uniform pairs or the planner's own edges (the card then "
+                        "reports, per edge kind, the share of candidate edges rated above the threshold)")
     p.add_argument("--cache", default=str(DEFAULT_CACHE), help="folder for the simulated shards (default: %(default)s)")
     p.add_argument("--out", default=None, help="JSON file (default: NAME.fresh.json beside the model)")
     p.add_argument("--no-card", action="store_true", help="do not rewrite the model card beside the model")
@@ -237,7 +269,8 @@ def main(argv: list[str] | None = None) -> int:
         raise SystemExit("--pairs must be >= 1")
     from rg_planner.learn import registry
 
-    doc = check_model(a.model, a.object, a.pairs, a.seed, a.steps, a.processes, a.cache, a.threshold, progress=a.progress)
+    doc = check_model(a.model, a.object, a.pairs, a.seed, a.steps, a.processes, a.cache, a.threshold, progress=a.progress,
+                      distribution=a.distribution)
     path = registry.model_path(a.model)
     out = Path(a.out) if a.out else path.with_name(f"{path.stem}{FRESH_SUFFIX}")
     merge_write(doc, out)
