@@ -116,6 +116,21 @@ def test_train_all_skips_finished_models_and_resumes_interrupted_ones(trained, c
     assert again["history"] == side["history"]
 
 
+@pytest.mark.slow
+def test_train_all_warm_start_records_its_source(trained, tmp_path):
+    """--init-from DIR: the sidecar names DIR/<name>.pt (relative where it can be) and its SHA-256;
+    a folder without the model is refused before anything trains."""
+    init = trained["models"]
+    out = tmp_path / "warm"
+    argv = [*trained["argv"], "--out", str(out), "--runs", str(tmp_path / "runs"), "--init-from", str(init), "--no-card"]
+    assert train_all.main(argv) == 0
+    side = json.loads((out / "cube.json").read_text())
+    assert side["warm_start"]["sha256"] == train_all.file_sha256(init / "cube.pt")
+    assert side["settings"]["init_from"] == side["warm_start"]["file"] and side["warm_start"]["file"].endswith("cube.pt")
+    with pytest.raises(SystemExit, match="no cube.pt"):
+        train_all.main([*argv, "--force", "--init-from", str(tmp_path / "empty")])
+
+
 def _sidecar(rows, auc):
     per = {o: {"n": 40, "positives": 9, "auc": 0.81 + i / 100, "accuracy": 0.7, "precision": 0.6, "recall": 0.5}
            for i, o in enumerate(("cube", "mug"))}

@@ -15,7 +15,8 @@ from rg_lab.data.dataset import (
     read_dataset,
     write_shard,
 )
-from rg_planner.learn.model import ModelConfig
+import torch
+from rg_planner.learn.model import ModelConfig, load_model
 from rg_common.quat import quat_angle_many
 from rg_lab.data.sampling import rebalance_pairs, sample_pairs, shard_rng
 from rg_lab.train.train import (
@@ -183,3 +184,33 @@ def test_selection_by_mean_per_object_auc():
     with pytest.raises(ValueError):
         selection_score(m, "accuracy")
 
+
+
+def test_warm_start_begins_from_the_given_weights(tmp_path):
+    """--init-from: with a zero learning rate (and no weight decay) one epoch leaves the
+    trainable weights where the initial model had them; without it they are a new random draw;
+    a model of other network settings is refused."""
+    data = tmp_path / "data"
+    _synthetic(data, 300, seed=3)
+    ds = read_dataset(data)
+    cloud = box_surface((0.080, 0.100, 0.060), 0.01)
+    net = ModelConfig(n_points=16, point_widths=(8, 8, 8), head_widths=(8,))
+    cfg = TrainConfig(epochs=1, batch_size=32, steps_per_epoch=3, cloud_samples=1, cloud_copies=2, model=net,
+                      seed=5)
+    kw = {"cloud_source": lambda o, k: cloud, "progress": False, "log": lambda s: None}
+    train(ds, "rectangular", tmp_path / "a.pt", cfg, checkpoint=tmp_path / "a.ck", **kw)
+    frozen = TrainConfig(**{**cfg.__dict__, "lr": 0.0, "weight_decay": 0.0, "seed": 6})
+    train(ds, "rectangular", tmp_path / "b.pt", TrainConfig(**{**frozen.__dict__, "init_from": str(tmp_path / "a.pt")}),
+          checkpoint=tmp_path / "b.ck", **kw)
+    train(ds, "rectangular", tmp_path / "c.pt", frozen, checkpoint=tmp_path / "c.ck", **kw)
+    a, _ = load_model(tmp_path / "a.pt")
+    b, _ = load_model(tmp_path / "b.pt")
+    c, _ = load_model(tmp_path / "c.pt")
+    pa, pb, pc = (dict(m.named_parameters()) for m in (a, b, c))
+    for name in pa:
+        torch.testing.assert_close(pb[name], pa[name], msg=f"warm-started {name} moved")
+    assert any(not torch.equal(pc[n], pa[n]) for n in pa), "without --init-from the weights are the same"
+    other = TrainConfig(**{**frozen.__dict__, "init_from": str(tmp_path / "a.pt"),
+                           "model": ModelConfig(n_points=16, point_widths=(8, 8, 16), head_widths=(8,))})
+    with pytest.raises(ValueError, match="network settings"):
+        train(ds, "rectangular", tmp_path / "d.pt", other, checkpoint=tmp_path / "d.ck", **kw)

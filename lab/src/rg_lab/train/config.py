@@ -44,6 +44,10 @@ class TrainConfig:
     calibrate: bool = True
     """Fit a temperature to the validation pairs after each epoch (``prior.fit_temperature``):
     the saved model's scores and the validation metrics use it."""
+    init_from: str | None = None
+    """Warm start: begin from this model file's weights (``rg_planner.learn.model`` format, the
+    same network settings) instead of a random initialisation, e.g. a model trained on a larger
+    dataset of another distribution; the optimiser starts afresh. ``None``: random."""
 
     def to_dict(self) -> dict[str, Any]:
         d = asdict(self)

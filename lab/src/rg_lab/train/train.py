@@ -56,7 +56,7 @@ from torch import nn
 from rg_lab.data.dataset import SOURCE_SAMPLED, Dataset, PairTable, code_version, read_dataset
 from rg_lab.data.symmetry import TRAINING_EXCLUDED
 from rg_planner.learn import prior
-from rg_planner.learn.model import ModelConfig, ReachabilityNet, parameter_count, save_model
+from rg_planner.learn.model import ModelConfig, ReachabilityNet, load_model, parameter_count, save_model
 
 from .config import DEFAULT_CLOUD_POINTS, PLANNER_THRESHOLD, SIDECAR_SUFFIX, UNIFIED, TrainConfig
 from .inputs import (
@@ -155,6 +155,15 @@ def _restore(checkpoint: Path, fingerprint: dict, model: nn.Module, opt: torch.o
     rng.bit_generator.state = ck["numpy_rng"]
     torch.set_rng_state(ck["torch_rng"])
     return ck["state"]
+
+
+def _warm_start(model: ReachabilityNet, path: str | Path, cfg: ModelConfig) -> None:
+    """Copy the weights of the model file ``path`` into ``model`` (same network settings)."""
+    init, _ = load_model(path)
+    if init.config.to_dict() != cfg.to_dict():
+        raise ValueError(f"--init-from {path}: its network settings {init.config.to_dict()} differ from this "
+                         f"run's {cfg.to_dict()}")
+    model.load_state_dict(init.state_dict())
 
 
 def _save_checkpoint(checkpoint: Path, fingerprint: dict, model: nn.Module, opt: torch.optim.Optimizer,
@@ -268,6 +277,9 @@ def train(
         log(f"resumed from {checkpoint} after epoch {state['epoch']} (best val AUC {state['best_auc']:.4f})")
     elif resume:
         log(f"no checkpoint at {checkpoint}; starting afresh")
+    if cfg.init_from and state["epoch"] == 0:
+        _warm_start(model, cfg.init_from, cfg.model)
+        log(f"warm start from {cfg.init_from}")
     summary = _data_summary(data, table, train_rows, val_rows, groups)
     log(f"{target}: {summary['train_rows']} train / {summary['val_rows']} val rows ({summary['positives']} positives), "
         f"{steps} steps/epoch, device {dev}, {parameter_count(model)} parameters")
@@ -332,6 +344,8 @@ def build_parser() -> argparse.ArgumentParser:
                    help="validation number for model selection and early stopping (default: %(default)s)")
     p.add_argument("--no-augment", action="store_true", help="no symmetry augmentation")
     p.add_argument("--no-calibrate", action="store_true", help="no temperature fitted to the validation pairs")
+    p.add_argument("--init-from", default=None, metavar="MODEL.pt",
+                   help="warm start from this model's weights (same network settings; default: random)")
     m = ModelConfig()
     p.add_argument("--paper-model", action="store_true", help="the authors' network (1024 points, mean pooling, no pose features)")
     p.add_argument("--points", type=int, default=None, help=f"points per cloud (default {m.n_points})")
@@ -362,7 +376,8 @@ def config_from_args(a: argparse.Namespace) -> TrainConfig:
                        weight_decay=a.weight_decay, patience=a.patience, min_delta=a.min_delta,
                        val_fraction=a.val_fraction, seed=a.seed, augment=not a.no_augment,
                        cloud_samples=a.cloud_samples, cloud_copies=a.cloud_copies, max_time_s=a.max_time_s, select=a.select,
-                       model=ModelConfig.from_dict(mk), calibrate=not a.no_calibrate)
+                       model=ModelConfig.from_dict(mk), calibrate=not a.no_calibrate,
+                       init_from=a.init_from)
 
 
 def main(argv: list[str] | None = None) -> int:

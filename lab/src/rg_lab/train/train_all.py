@@ -21,6 +21,8 @@ then write the model card.
   scratch) - unless its sidecar is not marked ``complete`` and its checkpoint
   (``--runs``/NAME/checkpoint.pt) exists, i.e. this script was stopped while training it: then
   training continues from the checkpoint (its time cap counts the time already spent).
+* **Warm start** (``--init-from DIR``): each model begins from ``DIR/<name>.pt`` (same network
+  settings), e.g. the previous models when new labels are few; recorded as ``warm_start``.
 * **Card**: ``MODEL_CARD.md`` in ``--out`` (``rg_lab.train.card``) after the last model.
 """
 
@@ -111,6 +113,8 @@ def train_one(job: dict[str, Any]) -> dict[str, Any]:
     try:
         cfg = _config_from_dict(TrainConfig, job["settings"])
         cfg = replace(cfg, max_time_s=job["max_time_s"])
+        if cfg.init_from:  # recorded relative to the checkout, loaded from wherever this runs
+            cfg = replace(cfg, init_from=str(resolve_data_dir(cfg.init_from)))
         files = [Path(job["data_dir"]) / f for f in job["files"]]
         data = read_dataset(files, model_objects(name))
         source = folder_cloud_source(job["clouds"]) if job.get("clouds") else sim_cloud_source
@@ -130,6 +134,9 @@ def train_one(job: dict[str, Any]) -> dict[str, Any]:
             "files": [{"name": f.name, "rows": int(r), "sha256": file_sha256(f)}
                       for f, r in zip(data.paths, _rows_per_file(data.paths, model_objects(name)))],
         }
+        if cfg.init_from:
+            side["settings"]["init_from"] = repo_relative(cfg.init_from)
+            side["warm_start"] = {"file": repo_relative(cfg.init_from), "sha256": file_sha256(Path(cfg.init_from))}
         side["cloud_source"] = f"folder {Path(job['clouds']).name}" if job.get("clouds") else "sim"
         side["file_bytes"] = out.stat().st_size
         side["train_all"] = {"max_time_s": job["max_time_s"], "threads": job.get("threads"),
@@ -199,9 +206,15 @@ def plan_jobs(a: argparse.Namespace, log=print) -> list[dict[str, Any]]:
         files = all_files if name == UNIFIED else shard_paths(data_dir, [name])
         if a.force:
             checkpoint.unlink(missing_ok=True)
+        job_settings = settings
+        if a.init_from:
+            init = Path(a.init_from) / f"{name}{MODEL_SUFFIX}"
+            if not init.is_file():
+                raise SystemExit(f"--init-from {a.init_from}: no {init.name} there")
+            job_settings = {**settings, "init_from": repo_relative(init)}
         jobs.append({
             "name": name, "out": str(pt), "files": [p.name for p in files], "data_dir": str(data_dir),
-            "settings": settings,
+            "settings": job_settings,
             "max_time_s": a.max_time_s_unified if name == UNIFIED else a.max_time_s_object,
             "threads": a.threads, "device": a.device, "checkpoint": str(checkpoint),
             "resume": not a.force, "clouds": a.clouds,
@@ -264,6 +277,9 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--runs", default=str(DEFAULT_RUNS), help="checkpoint folder (default: %(default)s)")
     p.add_argument("--train-args", default="", help="options for train.py's settings, e.g. \"--epochs 50 --lr 3e-4\"")
     p.add_argument("--force", action="store_true", help="retrain models that exist, from scratch")
+    p.add_argument("--init-from", default=None, metavar="DIR",
+                   help="warm start each model from DIR/<name>.pt (e.g. a copy of the models shipped before; "
+                        "the sidecar records the file's SHA-256); default: random initialisation")
     p.add_argument("--no-card", action="store_true", help="do not write MODEL_CARD.md")
     return p
 
