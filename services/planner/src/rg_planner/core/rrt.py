@@ -79,7 +79,8 @@ class TreeTrace:
     """One tree, as data for visualisation: node ``i`` has pose ``poses[i]`` ([x,y,z,w,qx,qy,qz]),
     parent ``parents[i]`` (-1 for the root, node 0 = start), the score of the edge from its parent
     (NaN for the root), the iteration that added it (0 for the root) and its depth.
-    When a path was found the goal is the last node and ``path_indices`` lists the path."""
+    When a path was found the goal is the last node and ``path_indices`` lists the tree's path
+    (before shortcutting: the plan's waypoints may skip some of its nodes, never add one)."""
 
     poses: np.ndarray
     parents: np.ndarray
