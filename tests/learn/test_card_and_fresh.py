@@ -127,6 +127,8 @@ def test_train_all_warm_start_records_its_source(trained, tmp_path):
     side = json.loads((out / "cube.json").read_text())
     assert side["warm_start"]["sha256"] == train_all.file_sha256(init / "cube.pt")
     assert side["settings"]["init_from"] == side["warm_start"]["file"] and side["warm_start"]["file"].endswith("cube.pt")
+    card.write_card(out)
+    assert f"**Warm start**: from `{side['warm_start']['file']}`" in (out / card.CARD_NAME).read_text()
     with pytest.raises(SystemExit, match="no cube.pt"):
         train_all.main([*argv, "--force", "--init-from", str(tmp_path / "empty")])
 

@@ -280,6 +280,10 @@ def model_section(name: str, side: dict[str, Any] | None, folder: Path, limits: 
                f"of {s.get('batch_size')}, symmetry augmentation {'on' if s.get('augment') else 'off'}, clouds "
                f"{s.get('cloud_samples')} samples x {s.get('cloud_copies')} subsets ({side.get('cloud_source', 'sim')}); "
                f"{side.get('code_version')}; created {side.get('created_utc')}")
+    warm = side.get("warm_start")
+    if warm:
+        out.append(f"- **Warm start**: from `{warm.get('file')}` (SHA-256 `{str(warm.get('sha256'))[:12]}...`) instead of "
+                   f"a random initialisation")
     pc = side.get("prior_correction")
     if pc:
         rates = "; ".join(f"{o} {100 * pc['natural_rate'][o]:.1f} % (batches {100 * pc['batch_rate'][o]:.1f} %, "
