@@ -143,3 +143,37 @@ def test_a_planner_trial_replans_from_where_the_object_is(monkeypatch):
     args.max_replans = 0
     row = run_trial(trial_job(Trial("cube", 0, 0, "c2"), {"cube": [(start, goal)]}, plans, args))
     assert row["replans"] == 0 and row["waypoint_status"] == ["passed", "reached"], row
+
+
+def test_fisher_comparisons_match_the_hypergeometric_closed_form():
+    """c1 8/20 against c3 2/20 on the same B-D trials: the one-sided p is P(X >= 8) for X
+    hypergeometric (40 trials, 10 successes, 20 drawn), the two-sided p sums every table no
+    likelier than the observed one; a failed grasp and a trial run under one condition only are
+    not counted; the cube never is."""
+    from math import comb
+
+    from rg_lab.eval.report import fisher_comparisons, markdown
+
+    rows = []
+    for i in range(20):
+        obj = ("cube_w_opening", "mug", "rectangular", "prism_w_handle")[i % 4]
+        if obj == "prism_w_handle":
+            obj = "rectangular"
+        for c, wins in (("c1", 8), ("c3", 2)):
+            rows.append({"key": f"{obj}/{i}/0/{c}", "object": obj, "condition": c, "grasp_ok": True, "success": i < wins})
+    rows.append({"key": "mug/90/0/c1", "object": "mug", "condition": "c1", "grasp_ok": True, "success": True})
+    rows.append({"key": "mug/91/0/c1", "object": "mug", "condition": "c1", "grasp_ok": False, "success": True})
+    rows.append({"key": "mug/91/0/c3", "object": "mug", "condition": "c3", "grasp_ok": False, "success": False})
+    rows += [{"key": f"cube/{i}/0/{c}", "object": "cube", "condition": c, "grasp_ok": True, "success": c == "c3"}
+             for i in range(5) for c in ("c1", "c3")]
+    for r in rows:
+        r.update(pos_error_m=0.01, orientation_error=0.1, steps=100)
+    tests = {(t["group"], t["a"], t["b"]): t for t in fisher_comparisons(rows)}
+    t = tests[("B-D", "c1", "c3")]
+    assert (t["trials"], t["success_a"], t["success_b"]) == (20, 8, 2)
+    pmf = lambda x: comb(10, x) * comb(30, 20 - x) / comb(40, 20)  # noqa: E731
+    assert t["p_a_better"] == pytest.approx(sum(pmf(x) for x in range(8, 11)), rel=1e-9)
+    observed = pmf(8)
+    assert t["p_two_sided"] == pytest.approx(sum(pmf(x) for x in range(11) if pmf(x) <= observed * (1 + 1e-7)), rel=1e-9)
+    assert t["p_two_sided"] < 0.07 and tests[("B-E", "c1", "c3")]["trials"] == 20
+    assert "| B-D | c1 vs c3 | 20 | 8 vs 2 |" in markdown([], {}, rows)

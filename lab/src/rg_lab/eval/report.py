@@ -43,6 +43,36 @@ def summarise(rows: list[dict]) -> list[dict]:
     return out
 
 
+GROUPS = (("B-E", ("cube",)), ("B-D", ("cube", "prism_w_handle")))
+"""The paper's comparisons: the hard objects together (B-E; condition 1 has no model of E, so
+its comparisons use B-D too), each a set of objects left out."""
+
+
+def fisher_comparisons(rows: list[dict]) -> list[dict]:
+    """Fisher's exact test of each pair of conditions on the same trials of the hard objects
+    (``GROUPS``): successes / trials of each, the two-sided p and the one-sided p of the first
+    condition doing better (``scipy.stats.fisher_exact``). Trials whose grasp failed are left out."""
+    from scipy.stats import fisher_exact
+
+    out = []
+    for group, left_out in GROUPS:
+        def tally(c: str) -> dict[str, bool]:
+            return {r["key"].rsplit("/", 1)[0]: bool(r["success"]) for r in rows
+                    if r["condition"] == c and r["object"] not in left_out and r["grasp_ok"]}
+
+        for a, b in (("c1", "c3"), ("c2", "c3"), ("c1", "c2")):
+            ta, tb = tally(a), tally(b)
+            common = sorted(set(ta) & set(tb))  # the same trials under both conditions
+            if not common:
+                continue
+            sa, sb, n = sum(ta[k] for k in common), sum(tb[k] for k in common), len(common)
+            table = [[sa, n - sa], [sb, n - sb]]
+            out.append({"group": group, "a": a, "b": b, "trials": n, "success_a": sa, "success_b": sb,
+                        "p_two_sided": float(fisher_exact(table, alternative="two-sided")[1]),
+                        "p_a_better": float(fisher_exact(table, alternative="greater")[1])})
+    return out
+
+
 def markdown(summary: list[dict], settings: dict, rows: list[dict]) -> str:
     lines = ["# Ablation in simulation (paper section V-A, Fig. 6)", "", f"Settings: `{json.dumps(settings)}`", "",
              "Success: at (5 mm, eq. 5 < 0.05) on the true pose when the controller's run ended. Final errors (Fig. 6): "
@@ -58,7 +88,8 @@ def markdown(summary: list[dict], settings: dict, rows: list[dict]) -> str:
                      f"{s['pos_error_mm_mean']:.1f} ± {s['pos_error_mm_std']:.1f}; {s['pos_error_mm_median']:.1f} | "
                      f"{s['orientation_error_mean']:.3f} ± {s['orientation_error_std']:.3f}; {s['orientation_error_median']:.3f} | "
                      f"{s['steps_mean']:.0f} ± {s['steps_std']:.0f} | {pf} |")
-    groups = (("Objects B-E together", ("cube",)), ("Objects B-D together (condition 1's objects)", ("cube", "prism_w_handle")))
+    groups = (("Objects B-E together", dict(GROUPS)["B-E"]),
+              ("Objects B-D together (condition 1's objects)", dict(GROUPS)["B-D"]))
     for title, left_out in groups:
         lines += ["", f"{title}:", ""]
         for c in CONDITIONS:
@@ -67,6 +98,12 @@ def markdown(summary: list[dict], settings: dict, rows: list[dict]) -> str:
                 lines.append(f"- {c} ({CONDITION_NAMES[c]}): success {100 * np.mean([r['success'] for r in rs]):.0f} % of "
                              f"{len(rs)} trials; final e_p {1000 * np.mean([final_pos_error_m(r) for r in rs]):.1f} mm, "
                              f"e_q {np.mean([final_orientation_error(r) for r in rs]):.3f} (means)")
+    tests = fisher_comparisons(rows)
+    if tests:
+        lines += ["", "Fisher's exact test on the same trials (p two-sided; one-sided: the first condition better):", "",
+                  "| objects | conditions | trials | successes | p (two-sided) | p (first better) |", "|---|---|---|---|---|---|"]
+        lines += [f"| {t['group']} | {t['a']} vs {t['b']} | {t['trials']} | {t['success_a']} vs {t['success_b']} | "
+                  f"{t['p_two_sided']:.3g} | {t['p_a_better']:.3g} |" for t in tests]
     return "\n".join(lines) + "\n"
 
 
