@@ -9,7 +9,10 @@ how episodes ended, and what the simulation cost.
   training sees before its class-balanced batches;
 * **near-positive rate**: the reach rate of the rebalanced pairs alone: how often a pair within
   3 mm / 10 deg of a reached pair is reached itself (a measure of how smooth the label is);
-* **episodes**: simulated episodes including grasp failures (from the shards' metadata).
+* **episodes**: simulated episodes including grasp failures (from the shards' metadata);
+* **by edge kind** (planner-edge shards, ``--distribution planner``): pairs and positive rate of
+  the sampled pairs per kind (rotation, translation, weighted, goal, uniform), from each shard's
+  ``sampling.kinds``.
 """
 
 from __future__ import annotations
@@ -23,7 +26,7 @@ from typing import Any
 
 import numpy as np
 
-from rg_lab.data.dataset import SOURCE_REBALANCED, SOURCE_SAMPLED, Dataset, read_dataset
+from rg_lab.data.dataset import SOURCE_REBALANCED, SOURCE_SAMPLED, Dataset, read_dataset, read_shard
 
 
 def _rate(labels: np.ndarray) -> float:
@@ -55,6 +58,29 @@ def object_stats(ds: Dataset, obj: str) -> dict[str, Any]:
     }
 
 
+def kind_stats(ds: Dataset) -> dict[str, dict[str, dict[str, int]]]:
+    """``{object: {kind: {"pairs", "positives"}}}`` over the sampled rows of the shards that list
+    their rows' kinds (planner-edge shards; empty for uniform data). A shard whose kind list does
+    not match its rows is an error."""
+    out: dict[str, dict[str, dict[str, int]]] = {}
+    for path in ds.paths:
+        table, meta = read_shard(path)
+        kinds = meta.sampling.get("kinds")
+        if not kinds:
+            continue
+        if len(kinds) != len(table):
+            raise ValueError(f"{path}: {len(kinds)} kinds listed for {len(table)} rows")
+        kinds = np.asarray(kinds, dtype=object)
+        sampled = table.source == SOURCE_SAMPLED
+        per = out.setdefault(meta.object, {})
+        for k in sorted(set(kinds[sampled].tolist())):
+            m = sampled & (kinds == k)
+            c = per.setdefault(str(k), {"pairs": 0, "positives": 0})
+            c["pairs"] += int(m.sum())
+            c["positives"] += int(table.label[m].sum())
+    return out
+
+
 def dataset_stats(ds: Dataset) -> dict[str, Any]:
     per = {o: object_stats(ds, o) for o in ds.objects}
     t = ds.table
@@ -70,7 +96,7 @@ def dataset_stats(ds: Dataset) -> dict[str, Any]:
         "controller_versions": len({m.controller_version for m in ds.metas}),
         "physics": sorted({json.dumps(m.physics, sort_keys=True) for m in ds.metas}),
     }
-    return {"objects": per, "total": total}
+    return {"objects": per, "total": total, "by_kind": kind_stats(ds)}
 
 
 def _pct(x: float) -> str:
@@ -107,6 +133,16 @@ def markdown(stats: dict[str, Any], folder: str) -> str:
         "reached sampled pair). Near-positive rate: how often such a copy is reached itself.",
         "",
     ]
+    by_kind = stats.get("by_kind") or {}
+    if by_kind:
+        kinds = sorted({k for per in by_kind.values() for k in per})
+        lines += ["Sampled pairs by edge kind (planner-edge shards): pairs (positive rate).", "",
+                  "| object | " + " | ".join(kinds) + " |", "|---|" + "---|" * len(kinds)]
+        for o, per in by_kind.items():
+            cells = [f"{per[k]['pairs']:,} ({_pct(per[k]['positives'] / per[k]['pairs'])})" if k in per else "–"
+                     for k in kinds]
+            lines.append(f"| {o} | " + " | ".join(cells) + " |")
+        lines.append("")
     return "\n".join(lines)
 
 
