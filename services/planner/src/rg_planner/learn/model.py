@@ -473,9 +473,11 @@ class LearnedScorer:
         g_all = torch.as_tensor(goals, dtype=torch.float32, device=self.device)
         with torch.inference_mode():
             for i in range(0, n, self.batch_size):
-                net = self._fast if self.factorised else self.model
-                p = net.probability(pts, s_all[i:i + self.batch_size], g_all[i:i + self.batch_size])
-                out[i:i + self.batch_size] = p.double().cpu().numpy()
+                z = (self._fast.logits if self.factorised else self.model)(pts, s_all[i:i + self.batch_size],
+                                                                            g_all[i:i + self.batch_size])
+                # the sigmoid in float64: a float32 one saturates near 0 and 1 (|logit| > ~16), where
+                # the prior correction and the temperature would then move a rounded probability
+                out[i:i + self.batch_size] = torch.sigmoid(z.double()).cpu().numpy()
         if self.prior is not None:
             out = self.prior.apply(out, self.prior.offset(prior_object or (cloud if isinstance(cloud, str) else None)))
         return np.clip(out, 0.0, 1.0)
