@@ -4,7 +4,7 @@ from __future__ import annotations
 
 import numpy as np
 import pytest
-from rg_lab.data.dataset import PairTable, ShardMeta, episode_ids, read_dataset, write_shard
+from rg_lab.data.dataset import DatasetError, PairTable, ShardMeta, episode_ids, read_dataset, write_shard
 from rg_lab.data.sampling import sample_pairs, shard_rng
 from rg_lab.data.stats import dataset_stats, main, markdown
 
@@ -54,5 +54,5 @@ def test_positive_rates_by_edge_kind(tmp_path):
     text = markdown(s, "x")
     assert "| object | goal | rotation | uniform |" in text and "| mug | 3 (33.3 %) | 3 (66.7 %) | 1 (100.0 %) |" in text
     _write(tmp_path, 2, [1, 0], "sampled", kinds=["goal"])
-    with pytest.raises(ValueError, match="1 kinds listed for 2 rows"):
+    with pytest.raises(DatasetError, match="1 kinds listed for 2 rows"):
         dataset_stats(read_dataset(tmp_path))

@@ -419,9 +419,26 @@ class Dataset:
     table: PairTable
     metas: list[ShardMeta]
     paths: list[Path]
+    shard_rows: list[int] = field(default_factory=list)
+    """Rows each shard gave the table (after the object filter), in ``paths`` order."""
 
     def __len__(self) -> int:
         return len(self.table)
+
+    def row_kinds(self) -> np.ndarray:
+        """Each row's edge kind (``sampling.kinds`` of planner-edge shards), ``None`` for rows of
+        shards that list none (uniform and rebalanced shards). Raises ``DatasetError`` when a
+        shard's list does not match the rows it gave."""
+        out = np.full(len(self.table), None, dtype=object)
+        start = 0
+        for path, meta, n in zip(self.paths, self.metas, self.shard_rows, strict=True):
+            kinds = meta.sampling.get("kinds")
+            if kinds and n:
+                if len(kinds) != n:
+                    raise DatasetError(f"{path}: {len(kinds)} kinds listed for {n} rows")
+                out[start:start + n] = kinds
+            start += n
+        return out
 
     @property
     def objects(self) -> list[str]:
@@ -444,7 +461,8 @@ def read_dataset(source: str | os.PathLike | Iterable[str | os.PathLike], object
         tables.append(t)
         metas.append(m)
     table = PairTable.concat(tables)
+    rows = [len(t) for t in tables]
     keys = np.array([f"{o}/{e}" for o, e in zip(table.object, table.episode_id)], dtype=object)
     if len(np.unique(keys)) != len(keys):
         raise DatasetError("episode ids repeat within an object across shards")
-    return Dataset(table, metas, paths)
+    return Dataset(table, metas, paths, rows)

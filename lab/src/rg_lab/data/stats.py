@@ -26,7 +26,7 @@ from typing import Any
 
 import numpy as np
 
-from rg_lab.data.dataset import SOURCE_REBALANCED, SOURCE_SAMPLED, Dataset, read_dataset, read_shard
+from rg_lab.data.dataset import SOURCE_REBALANCED, SOURCE_SAMPLED, Dataset, read_dataset
 
 
 def _rate(labels: np.ndarray) -> float:
@@ -61,23 +61,16 @@ def object_stats(ds: Dataset, obj: str) -> dict[str, Any]:
 def kind_stats(ds: Dataset) -> dict[str, dict[str, dict[str, int]]]:
     """``{object: {kind: {"pairs", "positives"}}}`` over the sampled rows of the shards that list
     their rows' kinds (planner-edge shards; empty for uniform data). A shard whose kind list does
-    not match its rows is an error."""
+    not match its rows is an error (``Dataset.row_kinds``)."""
+    t = ds.table
+    kinds = ds.row_kinds()
     out: dict[str, dict[str, dict[str, int]]] = {}
-    for path in ds.paths:
-        table, meta = read_shard(path)
-        kinds = meta.sampling.get("kinds")
-        if not kinds:
-            continue
-        if len(kinds) != len(table):
-            raise ValueError(f"{path}: {len(kinds)} kinds listed for {len(table)} rows")
-        kinds = np.asarray(kinds, dtype=object)
-        sampled = table.source == SOURCE_SAMPLED
-        per = out.setdefault(meta.object, {})
-        for k in sorted(set(kinds[sampled].tolist())):
-            m = sampled & (kinds == k)
-            c = per.setdefault(str(k), {"pairs": 0, "positives": 0})
-            c["pairs"] += int(m.sum())
-            c["positives"] += int(table.label[m].sum())
+    listed = (t.source == SOURCE_SAMPLED) & (kinds != None)  # noqa: E711 - elementwise on an object array
+    for o in sorted(set(t.object[listed].tolist())):
+        per = out.setdefault(o, {})
+        for k in sorted(set(kinds[listed & (t.object == o)].tolist())):
+            m = listed & (t.object == o) & (kinds == k)
+            per[str(k)] = {"pairs": int(m.sum()), "positives": int(t.label[m].sum())}
     return out
 
 

@@ -99,8 +99,8 @@ def simulate_fresh(object_name: str, pairs: int, seed: int, steps: int, processe
         "physics": physics,
     }
     n = min(pairs, len(ds))
-    kinds = [k for m in ds.metas for k in (m.sampling.get("kinds") or [])]
-    counts["kinds"] = kinds[:n] if len(kinds) == len(ds) else None
+    kinds = ds.row_kinds()[:n]
+    counts["kinds"] = kinds.tolist() if all(k is not None for k in kinds) else None
     return ds.table.select(np.arange(n)), counts
 
 
