@@ -175,21 +175,24 @@ def execute_path(object_name: str, pair: int, start: np.ndarray, goal: np.ndarra
     physics; the tracked pose late and noisy; success judged on the true pose when the
     controller's run ends; no re-planning). ``success`` is None when the sim's grasp at the
     start failed (the pair says nothing about the path)."""
-    from dataclasses import asdict
+    from argparse import Namespace
 
-    from rg_lab.eval.execution import run_trial
+    from rg_common.geometry import Pose
+    from rg_lab.eval.execution import run_trial, trial_job
     from rg_lab.eval.protocol import FinalApproach, Randomisation
-    from rg_lab.eval.trials import trial_perturbation
+    from rg_lab.eval.trials import Trial
 
-    def pose(row: np.ndarray) -> dict:
+    def pose(row: np.ndarray) -> Pose:
+        return Pose.of(row[:3], row[3:])
+
+    def pose_dict(row: np.ndarray) -> dict:  # the planner's rows as they are (no renormalisation)
         return {"pos_m": [float(v) for v in row[:3]], "quat_wxyz": [float(v) for v in row[3:]]}
 
-    randomisation = Randomisation()
-    job = {"key": f"{object_name}/{pair}", "object": object_name, "pair": pair, "repeat": 0, "condition": "path",
-           "plan_found": True, "start": pose(start), "goal": pose(goal), "waypoints": [pose(w) for w in waypoints[1:]],
-           "randomisation": randomisation.to_dict(), "final_approach": asdict(FinalApproach(enabled=False)),
-           "perturbation": asdict(trial_perturbation(randomisation, object_name, pair, 0, seed)),
-           "steps_per_waypoint": 600, "on_waypoint_failure": "next", "controller": {}, "replan": None}
+    condition = "path"  # a planner trial (not c3) whose plan is ``waypoints``, with no re-planning
+    plans = {f"{condition}/{object_name}": {pair: {"found": True, "waypoints": [pose_dict(w) for w in waypoints[1:]]}}}
+    args = Namespace(seed=seed, steps_per_waypoint=600, on_waypoint_failure="next", randomisation=Randomisation(),
+                     final_approach=FinalApproach(enabled=False), max_replans=0)
+    job = trial_job(Trial(object_name, pair, 0, condition), {object_name: {pair: (pose(start), pose(goal))}}, plans, args)
     row = run_trial(job)
     return {"success": bool(row["success"]) if row["grasp_ok"] else None, "pos_error_m": row["pos_error_m"],
             "orientation_error": row["orientation_error"], "steps": row["steps"], "termination": row["termination"]}
