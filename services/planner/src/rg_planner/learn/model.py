@@ -60,6 +60,7 @@ import torch
 from torch import nn
 
 from rg_planner.learn.clouds import ResampledClouds, checked_pairs, farthest_point_sample
+from rg_planner.learn.prior import scores_from_logits
 from rg_planner.learn.clouds import default_cloud_provider as _default_cloud_provider
 
 INPUT_SCALE_M = 0.05
@@ -466,18 +467,13 @@ class LearnedScorer:
         starts, goals = checked_pairs(starts, goals)
         pts = self.prepare(cloud)
         n = starts.shape[0]
-        out = np.empty(n, dtype=float)
+        z = np.empty(n, dtype=float)
         if n == 0:
-            return out
+            return z
         s_all = torch.as_tensor(starts, dtype=torch.float32, device=self.device)
         g_all = torch.as_tensor(goals, dtype=torch.float32, device=self.device)
+        net = self._fast.logits if self.factorised else self.model
         with torch.inference_mode():
             for i in range(0, n, self.batch_size):
-                z = (self._fast.logits if self.factorised else self.model)(pts, s_all[i:i + self.batch_size],
-                                                                            g_all[i:i + self.batch_size])
-                # the sigmoid in float64: a float32 one saturates near 0 and 1 (|logit| > ~16), where
-                # the prior correction and the temperature would then move a rounded probability
-                out[i:i + self.batch_size] = torch.sigmoid(z.double()).cpu().numpy()
-        if self.prior is not None:
-            out = self.prior.apply(out, self.prior.offset(prior_object or (cloud if isinstance(cloud, str) else None)))
-        return np.clip(out, 0.0, 1.0)
+                z[i:i + self.batch_size] = net(pts, s_all[i:i + self.batch_size], g_all[i:i + self.batch_size]).cpu().numpy()
+        return scores_from_logits(z, self.prior, cloud, prior_object)

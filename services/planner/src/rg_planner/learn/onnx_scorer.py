@@ -25,7 +25,7 @@ import numpy as np
 import onnxruntime as ort
 
 from rg_planner.learn.clouds import ResampledClouds, checked_pairs, default_cloud_provider
-from rg_planner.learn.prior import PriorCorrection
+from rg_planner.learn.prior import PriorCorrection, scores_from_logits
 
 ONNX_SUFFIX = ".onnx"
 OUTPUT_NAME = "logits"
@@ -101,12 +101,9 @@ class OnnxScorer:
         starts, goals = checked_pairs(starts, goals)
         pts = self.prepare(cloud)
         n = starts.shape[0]
-        out = np.empty(n, dtype=float)
+        z = np.empty(n, dtype=float)
         if n == 0:
-            return out
+            return z
         for i in range(0, n, self.batch_size):
-            z = self.logits(pts, starts[i:i + self.batch_size], goals[i:i + self.batch_size]).astype(float)
-            out[i:i + self.batch_size] = 1.0 / (1.0 + np.exp(-z))
-        if self.prior is not None:
-            out = self.prior.apply(out, self.prior.offset(prior_object or (cloud if isinstance(cloud, str) else None)))
-        return np.clip(out, 0.0, 1.0)
+            z[i:i + self.batch_size] = self.logits(pts, starts[i:i + self.batch_size], goals[i:i + self.batch_size])
+        return scores_from_logits(z, self.prior, cloud, prior_object)

@@ -51,6 +51,23 @@ def logit(p: float) -> float:
     return math.log(p / (1.0 - p))
 
 
+def sigmoid(z: np.ndarray) -> np.ndarray:
+    with np.errstate(over="ignore"):  # exp(-z) = inf for z < -709 gives 0, as it should
+        return 1.0 / (1.0 + np.exp(-np.asarray(z, dtype=float)))
+
+
+def scores_from_logits(logits: np.ndarray, prior: PriorCorrection | None, cloud: Any,
+                       prior_object: str | None = None) -> np.ndarray:
+    """A scorer's probabilities from its network's logits (float64): with ``prior``, corrected
+    for ``prior_object`` (default: the cloud's name when it is one, else the correction for
+    clouds of no known object); clipped to [0, 1]."""
+    if prior is None:
+        out = sigmoid(logits)
+    else:
+        out = prior.apply_logits(logits, prior.offset(prior_object or (cloud if isinstance(cloud, str) else None)))
+    return np.clip(out, 0.0, 1.0)
+
+
 @dataclass(frozen=True)
 class PriorCorrection:
     offsets: dict[str, float] = field(default_factory=dict)
@@ -71,7 +88,12 @@ class PriorCorrection:
 
     def apply(self, probs: np.ndarray, offset: float) -> np.ndarray:
         p = np.clip(np.asarray(probs, dtype=float), 1e-12, 1.0 - 1e-12)
-        return 1.0 / (1.0 + np.exp(-(np.log(p / (1.0 - p)) + offset) / self.temperature))
+        return self.apply_logits(np.log(p / (1.0 - p)), offset)
+
+    def apply_logits(self, logits: np.ndarray, offset: float) -> np.ndarray:
+        """``sigmoid((logit + offset) / T)`` from the network's logits themselves (no detour
+        through a probability, which float rounding saturates near 0 and 1)."""
+        return sigmoid((np.asarray(logits, dtype=float) + offset) / self.temperature)
 
     def apply_rows(self, probs: np.ndarray, objects: Iterable[str]) -> np.ndarray:
         """Per-row correction by each row's object."""
