@@ -21,7 +21,7 @@ from rg_common import codec, keys
 from rg_common.geometry import Pose, pose_errors, quat_from_rotvec
 from rg_common.messages import EmulatorStatus, ObjectPose, ProgressEvent, StatusRequest, SwapReply, SwapRequest
 
-from tests.zenoh_helpers import client, endpoint, free_port, python_module, spawn, stop
+from tests.zenoh_helpers import ALL_ALIVE, client, endpoint, free_port, python_module, read_until, spawn, stop
 
 POS_TOL_M, ORI_TOL = 0.005, 0.05
 
@@ -47,25 +47,13 @@ class Truth:
             self.pose = codec.decode(ObjectPose, s.payload.to_bytes()).pose
 
 
-def _wait_line(proc, pattern: str, lines: list[str], timeout_s: float) -> bool:
-    deadline = time.monotonic() + timeout_s
-    while time.monotonic() < deadline:
-        line = proc.stdout.readline()
-        if not line:
-            return False
-        lines.append(line)
-        if re.search(pattern, line):
-            return True
-    return False
-
-
 @pytest.mark.slow
 def test_emulated_stack_manipulates_and_swaps():
     ep = endpoint(free_port())
     up = spawn(python_module("rg_stack", "up", "--backend", "emulated", "--listen", ep))
-    lines: list[str] = []
     try:
-        assert _wait_line(up, "all services alive", lines, 120.0), "".join(lines[-40:])
+        lines = read_until(up, ALL_ALIVE, 120.0)
+        assert any(ALL_ALIVE in ln for ln in lines), "".join(lines[-40:])
         pids = {n: int(p) for n, p in re.findall(r"started (\w+) \(pid (\d+)\)", "".join(lines))}
         assert {"hand_emulator", "hand_io", "controller", "planner"} <= set(pids)
         threading.Thread(target=lambda: [lines.append(ln) for ln in iter(up.stdout.readline, "")], daemon=True).start()
