@@ -236,10 +236,15 @@ def test_sigkill_of_one_service_during_a_manipulation(stack, victim):
     assert _alive(st)
     _reset(st)
     t0 = time.monotonic()
+    if victim == "planner":
+        # a planner answers a direct edge in ~20 ms, faster than a test can aim a kill; so it is
+        # frozen first (a hung planner), the plan request reaches it, and then it is killed
+        os.killpg(st.procs["planner"].pid, signal.SIGSTOP)
     t, box = _manipulate_async(st, ManipulateRequest("cube", _goal(90.0 if victim != "planner" else 60.0),
                                                      use_planner=(victim == "planner"), timeout_s=30.0))
     if victim == "planner":
-        time.sleep(0.05)  # the plan request is on its way or being served
+        time.sleep(0.5)  # the plan request waits at the frozen planner
+        assert not box, box
     else:
         _wait_commands(st, t0)
     t_kill = st.kill(victim)
