@@ -27,7 +27,9 @@ Reported per object and planner: found rate, path edges (median), time (median o
 queries, and over found ones), classifier calls, and with ``--execute`` the executed success:
 every found path driven by the controller in the sim as ``rg eval`` runs a planner trial
 (:func:`execute_path`; the protocol's randomisation, the same draw for every planner on a
-pair; a query without a path counts as a failure).
+pair; a query without a path counts as a failure; ``--execute-planners`` limits the driving to
+some planners). A progress bar runs on stderr; every finished query is a line of the ``--rows``
+checkpoint, and the same command started again resumes after it.
 """
 
 from __future__ import annotations
@@ -37,6 +39,7 @@ import json
 import math
 import os
 import platform
+import sys
 import time
 from dataclasses import replace
 
@@ -221,6 +224,48 @@ def _executed(rows: list[dict]) -> dict:
             "executed_rate": ok / len(counted) if counted else None}
 
 
+def _query(kind: str, obj: str, i: int, s: np.ndarray, g: np.ndarray, scorer, feasible, a: argparse.Namespace,
+           execute: bool) -> dict:
+    """One planner's query on pair ``i``, and with ``execute`` its path driven in the sim."""
+    edge = EdgeTest(scorer, obj, a.threshold)
+    if kind.startswith("ours"):
+        r = run_ours(s, g, edge, feasible, a.budget_s, a.seed + i, first=kind == "ours_first")
+    else:
+        r = run_ompl(kind, s, g, edge, feasible, a.budget_s, a.seed + i)
+    r["calls"] = edge.calls
+    if not execute:
+        r["executed"] = "not run"
+    elif r["found"]:
+        r["executed"] = execute_path(obj, i, s, g, r["waypoints"], a.seed)
+    else:
+        r["executed"] = None
+    del r["waypoints"]
+    return r
+
+
+def _run_id(a: argparse.Namespace, planners: list[str], executed: set[str]) -> dict:
+    """What a checkpointed row depends on: rows of another configuration are not reused."""
+    return {"budget_s": a.budget_s, "model": a.model, "threshold": a.threshold, "balanced_scores": a.balanced_scores,
+            "seed": a.seed, "pairs": a.pairs, "rot_deg": [a.min_rot_deg, a.max_rot_deg], "max_shift_m": a.max_shift_m,
+            "executed": sorted(executed) if a.execute else []}
+
+
+def _read_rows(path: str, run: dict) -> dict[tuple[str, int, str], dict]:
+    """Finished queries of this configuration from the checkpoint (a torn last line is skipped)."""
+    done: dict = {}
+    if not os.path.exists(path):
+        return done
+    with open(path) as f:
+        for line in f:
+            try:
+                row = json.loads(line)
+            except json.JSONDecodeError:
+                continue
+            if row.pop("run", None) == run:
+                done[(row.pop("object"), row.pop("pair"), row.pop("planner"))] = row
+    return done
+
+
 def main(argv: list[str] | None = None) -> int:
     p = argparse.ArgumentParser(description=__doc__.split("\n\n")[0], epilog=__doc__.split("\n\n", 2)[2],
                                 formatter_class=argparse.RawDescriptionHelpFormatter)
@@ -239,7 +284,13 @@ def main(argv: list[str] | None = None) -> int:
     p.add_argument("--execute", action="store_true",
                    help="also drive every found path with the controller in the sim (executed success, as rg eval runs "
                         "a planner trial; ~5-20 s per path)")
+    p.add_argument("--execute-planners", metavar="LIST", default=None,
+                   help="with --execute: drive only these planners' paths (comma-separated; default: every planner's)")
     p.add_argument("--json", metavar="PATH", help="write the results here")
+    p.add_argument("--rows", metavar="PATH", default=None,
+                   help="checkpoint: one JSON line per finished query (default: the --json path + '.rows.jsonl'); a "
+                        "rerun with the same arguments resumes after the last finished query (OMPL's random stream "
+                        "then restarts, so a resumed run's OMPL rows are not those of an uninterrupted one)")
     a = p.parse_args(argv)
     objects = [o for o in a.objects.split(",") if o]
     planners = [x for x in a.planners.split(",") if x]
@@ -247,11 +298,16 @@ def main(argv: list[str] | None = None) -> int:
         p.error(f"unknown planners {bad}; choose from {PLANNERS}")
     if a.pairs < 1 or not a.budget_s > 0:
         p.error("--pairs >= 1 and --budget-s > 0 required")
+    executed = set(planners if a.execute_planners is None else [x for x in a.execute_planners.split(",") if x])
+    if bad := executed - set(planners):
+        p.error(f"--execute-planners {sorted(bad)} not among --planners")
+    rows_path = a.rows or (a.json + ".rows.jsonl" if a.json else None)
 
     from rg_common.contact_geometry import object_shape
     from rg_planner.core.feasible import GraspFeasibility
     from rg_planner.learn.model import configure_inference
     from rg_planner.learn.registry import load_scorer
+    from tqdm import tqdm
 
     configure_inference(1)
     if any(k != "ours" for k in planners):
@@ -264,25 +320,21 @@ def main(argv: list[str] | None = None) -> int:
                      "threshold": a.threshold, "seed": a.seed,
                      "pairs_rule": {"min_rot_deg": a.min_rot_deg, "max_rot_deg": a.max_rot_deg, "max_shift_m": a.max_shift_m}, "machine": platform.processor() or platform.machine(),
                      "cpus": os.cpu_count(), "loadavg_before": os.getloadavg()}
+    done = _read_rows(rows_path, _run_id(a, planners, executed)) if rows_path else {}
+    bar = tqdm(total=len(objects) * a.pairs * len(planners), initial=len(done), unit="query", file=sys.stderr)
     for obj in objects:
         feasible = GraspFeasibility(object_shape(obj))
         starts, goals = make_pairs(obj, a.pairs, a.seed, feasible, a.min_rot_deg, a.max_rot_deg, a.max_shift_m)
         per: dict[str, list[dict]] = {k: [] for k in planners}
         for i, (s, g) in enumerate(zip(starts, goals)):
             for kind in planners:  # interleaved: the machine's load hits every planner alike
-                edge = EdgeTest(scorer, obj, a.threshold)
-                if kind.startswith("ours"):
-                    r = run_ours(s, g, edge, feasible, a.budget_s, a.seed + i, first=kind == "ours_first")
-                else:
-                    r = run_ompl(kind, s, g, edge, feasible, a.budget_s, a.seed + i)
-                r["calls"] = edge.calls
-                if not a.execute:
-                    r["executed"] = "not run"
-                elif r["found"]:
-                    r["executed"] = execute_path(obj, i, s, g, r["waypoints"], a.seed)
-                else:
-                    r["executed"] = None
-                del r["waypoints"]
+                if (r := done.get((obj, i, kind))) is None:
+                    r = _query(kind, obj, i, s, g, scorer, feasible, a, execute=a.execute and kind in executed)
+                    if rows_path:
+                        with open(rows_path, "a") as f:
+                            f.write(json.dumps({"run": _run_id(a, planners, executed), "object": obj, "pair": i,
+                                                "planner": kind, **r}) + "\n")
+                    bar.update()
                 per[kind].append(r)
         results["objects"][obj] = {k: summarise(v) for k, v in per.items()}
         results.setdefault("queries", {})[obj] = {k: [{"found": r["found"], "edges": r["edges"], "time_s": round(r["time_s"], 4),
@@ -295,6 +347,7 @@ def main(argv: list[str] | None = None) -> int:
                          + (f", executed {v['executed_success']}/{v['executed_queries']}" if v["executed_queries"] else "")
                          for k, v in results["objects"][obj].items() if isinstance(v, dict))
         print(f"{obj}: {line}", flush=True)
+    bar.close()
     results["loadavg_after"] = os.getloadavg()
     if a.json:
         with open(a.json, "w") as f:
