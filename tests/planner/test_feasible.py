@@ -80,6 +80,33 @@ def test_rrt_candidates_are_all_feasible():
     assert [w.position.tolist() for w in again.waypoints] == [w.position.tolist() for w in r.waypoints]
 
 
+def _tree_nodes(r) -> np.ndarray:
+    """Every node the search added (not the root, not the goal of a found path)."""
+    rows = []
+    for t in r.traces:
+        last = len(t.poses) - 1 if t.path_indices else len(t.poses)
+        rows.append(t.poses[1:last])
+    return np.vstack(rows)
+
+
+def test_rrt_tree_steps_are_all_feasible():
+    """With a feasibility test every expansion also stops at its first step the hand cannot
+    hold (``feasible_steps``), so no waypoint is such a pose; candidates alone do not ensure it:
+    a step toward a feasible candidate can cross poses the hand cannot hold."""
+    feasible = GraspFeasibility(object_shape("mug"))  # the mug's handle: many poses the hand cannot hold
+    start, goal = cube_quarter_turn()
+    cfg = dataclasses.replace(FAST, restarts=3, max_iterations=300)
+    r = plan(start, goal, ThresholdScorer(), "mug", cfg, seed=0, feasible=feasible)
+    nodes = _tree_nodes(r)
+    assert r.found and len(nodes) >= 10
+    assert feasible(nodes).all()
+    middle = np.array([np.concatenate([w.position, w.quat]) for w in r.waypoints[1:-1]]).reshape(-1, 7)
+    assert feasible(middle).all()
+    loose = plan(start, goal, ThresholdScorer(), "mug", dataclasses.replace(cfg, feasible_steps=False), seed=0,
+                 feasible=feasible)
+    assert not feasible(_tree_nodes(loose)).all()
+
+
 def test_infeasible_everywhere_spends_iterations_without_error():
     start, goal = cube_quarter_turn()
     r = plan(start, goal, ThresholdScorer(), None, dataclasses.replace(FAST, max_iterations=20, p_goal=0.0), seed=0,
@@ -97,7 +124,7 @@ def test_feasibility_cost_per_candidate_is_small():
         return f(poses)
 
     start, goal = cube_quarter_turn()
-    r = plan(start, goal, ThresholdScorer(math.radians(30), 0.008), "mug", dataclasses.replace(FAST, max_iterations=200),
-             seed=1, feasible=counting)
+    r = plan(start, goal, ThresholdScorer(math.radians(30), 0.008), "mug",
+             dataclasses.replace(FAST, max_iterations=200, feasible_steps=False), seed=1, feasible=counting)
     assert calls and set(calls) == {rrt.FEASIBLE_BATCH}
     assert len(calls) <= r.iterations  # far fewer calls than candidates

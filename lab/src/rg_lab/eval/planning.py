@@ -52,6 +52,9 @@ def check_resumable(out: Path, settings: dict, plans: dict) -> str | None:
             return f"the {cond} plans for {obj} in {out / 'plans.json'} were made with another {paths[0].get('model')!r} model"
         if bool(paths[0].get("balanced_scores", False)) != settings["balanced_scores"]:
             return f"the {cond} plans for {obj} were made with balanced_scores={paths[0].get('balanced_scores', False)}"
+        if paths[0].get("feasibility") != PLAN_FEASIBILITY:
+            return (f"the {cond} plans for {obj} were made without the planner's grasp-feasibility test "
+                    f"(feasibility={paths[0].get('feasibility')!r}, this code: {PLAN_FEASIBILITY!r})")
         if paths[0].get("timeout_s") != settings["plan_timeout_s"]:
             return f"the {cond} plans for {obj} were made with a {paths[0].get('timeout_s')} s planning budget"
     return None
@@ -81,6 +84,9 @@ def plan_paths(obj: str, pairs: list[tuple[Pose, Pose]], condition: str, timeout
 
 
 _PLANNER: dict = {}
+PLAN_FEASIBILITY = "candidates+steps"
+"""How the plans were screened for grasp feasibility (recorded in every plan; plans made
+without it, before this field existed, are not resumed)."""
 
 
 def _init_planner(model: str, balanced_scores: bool = False) -> None:
@@ -91,6 +97,18 @@ def _init_planner(model: str, balanced_scores: bool = False) -> None:
     _PLANNER["scorer"] = load_scorer(model, use_prior=not balanced_scores)
 
 
+def _feasible(obj: str):
+    """The grasp-feasibility test the planner service gives its planner (``feasible_candidates``,
+    on by default): candidates and tree steps only where the open hand can hold the object."""
+    from rg_common.contact_geometry import object_shape
+    from rg_planner.core.feasible import GraspFeasibility
+
+    f = _PLANNER.setdefault("feasible", {})
+    if obj not in f:
+        f[obj] = GraspFeasibility(object_shape(obj))
+    return f[obj]
+
+
 def _plan_one(job: tuple) -> dict:
     from rg_planner.core import PlannerConfig, plan
 
@@ -98,9 +116,10 @@ def _plan_one(job: tuple) -> dict:
     start = Pose.of(start["pos_m"], start["quat_wxyz"])
     goal = Pose.of(goal["pos_m"], goal["quat_wxyz"])
     t0 = time.perf_counter()
-    res = plan(start, goal, _PLANNER["scorer"], obj, PlannerConfig(timeout_s=timeout_s), seed=i)
+    res = plan(start, goal, _PLANNER["scorer"], obj, PlannerConfig(timeout_s=timeout_s), seed=i, feasible=_feasible(obj))
     wall = time.perf_counter() - t0
     wps = [w.to_dict() for w in res.waypoints[1:]] if res.found else [goal.to_dict()]
     return {"found": bool(res.found), "waypoints": wps, "planning_time_s": wall, "timeout_s": timeout_s,
+            "feasibility": PLAN_FEASIBILITY,
             "timed_out": bool(res.timed_out),
             "edge_scores": [float(x) for x in res.edge_scores]}

@@ -59,6 +59,12 @@ class PlannerConfig:
     20: a goal the controller reaches alone needs no waypoints; 1 pair). False: Algorithm 1 as
     written (its shortest path is 2 edges, matching their code's accepted path lengths of 2..8;
     their code does check but then discards 1-edge paths)."""
+    feasible_steps: bool = True
+    """With a ``feasible`` test given to ``plan``: each expansion direction is also cut at its
+    first step the hand cannot grasp, so every tree node, hence every waypoint, is a feasible
+    grasp (ours, issue 13 item 2; only the random candidates were filtered before, and 40 of the
+    104 intermediate waypoints of the committed ablation plans, made without any filter, were
+    poses the open hand cannot hold). False: candidates only."""
     shortcut: bool = True
     """After ranking, skip the winning path's waypoints whose bypassing edge the classifier rates
     reachable and no worse than the edges it replaces (``rrt._shortcut``; ours, issue 20: every

@@ -6,7 +6,8 @@ One tree per restart:
     for k in 1..K:                                   (stops early at the timeout)
         p_cand <- goal with probability P_goal, else uniform position in the workspace box and
                   uniform orientation in SO(3) (only grasp-feasible ones when ``feasible`` is
-                  given: rejection sampling, 32 candidates per feasibility call)
+                  given: rejection sampling, 32 candidates per feasibility call; the steps
+                  below are then also cut at the first one the hand cannot grasp)
         p_near <- nearest tree node to p_cand under eq. 1
         if rho(p_cand, goal) > rho(p_near, goal): with probability P_rej, continue
         for d in (weighted, rotation, translation):  targets (X_c, R_c), (X_n, R_c), (X_c, R_n)
@@ -339,6 +340,12 @@ def _cut(scores: np.ndarray, threshold: float) -> int:
     return int(bad[0]) if bad.size else int(scores.shape[0])
 
 
+def _held_run(held: np.ndarray) -> int:
+    """Number of leading steps the hand can grasp."""
+    bad = np.flatnonzero(~held)
+    return int(bad[0]) if bad.size else int(held.shape[0])
+
+
 @dataclass
 class _Run:
     found: bool = False
@@ -443,6 +450,10 @@ def _search(start: np.ndarray, goal: np.ndarray, score: _CountingScorer, cfg: Pl
             continue
         step_scores = _score_steps(near, steps, score, cfg)
         cuts = [_cut(sc, thr) for sc in step_scores]
+        if feasible is not None and cfg.feasible_steps:  # and at the first step the hand cannot hold
+            held = np.asarray(feasible(np.vstack(steps)), dtype=bool).reshape(-1)
+            ends = np.cumsum([s.shape[0] for s in steps])
+            cuts = [min(c, _held_run(h)) for c, h in zip(cuts, np.split(held, ends[:-1]))]
         kept = [(s[:c], sc[:c]) for s, sc, c in zip(steps, step_scores, cuts)]
         new = np.vstack([p for p, _ in kept])
         new_scores = np.concatenate([sc for _, sc in kept])
@@ -610,7 +621,8 @@ def plan(start: Pose, goal: Pose, scorer: Scorer, cloud: Any = None, config: Pla
     time source (planning_time_s, timeout). ``feasible`` (``(n, 7)`` poses -> ``(n,)`` bool, e.g.
     :class:`rg_planner.core.feasible.GraspFeasibility`): random candidates are drawn only among
     the poses it accepts (32 drawn per call, rejection sampling; the goal candidate is not
-    checked); None: every pose of the box, as Algorithm 1."""
+    checked), and with ``feasible_steps`` every expansion stops at its first step it rejects, so
+    that no waypoint is a pose the hand cannot hold; None: every pose of the box, as Algorithm 1."""
     cfg = config if config is not None else PlannerConfig()
     if isinstance(seed, bool) or not isinstance(seed, (int, np.integer)) or seed < 0:
         raise ValueError(f"seed must be a non-negative int, got {seed!r}")
