@@ -89,13 +89,36 @@ def test_a_planner_success_is_simulated_again_and_recorded_with_its_waypoints(tm
 def test_plans_made_with_other_score_semantics_are_not_resumed(tmp_path):
     from rg_lab.eval.planning import check_resumable, model_sha256
 
+    from rg_lab.eval.planning import PLAN_FEASIBILITY
+
     plans = {"c2/cube": [{"model": "unified", "model_sha256": model_sha256("unified"), "balanced_scores": False,
-                          "timeout_s": 30.0}]}
+                          "timeout_s": 30.0, "feasibility": PLAN_FEASIBILITY}]}
     settings = {"pairs": 5, "repeats": 5, "steps_per_waypoint": 600, "seed": 0, "quick": False,
                 "plan_timeout_s": 30.0, "balanced_scores": False, "on_waypoint_failure": "next"}
     assert check_resumable(tmp_path, settings, plans) is None
     assert "balanced_scores" in check_resumable(tmp_path, {**settings, "balanced_scores": True}, plans)
     assert "30.0 s planning budget" in check_resumable(tmp_path, {**settings, "plan_timeout_s": 10.0}, plans)
+    del plans["c2/cube"][0]["feasibility"]  # planned before rg eval used the service's feasibility test
+    assert "grasp-feasibility" in check_resumable(tmp_path, settings, plans)
+
+
+def test_eval_plans_only_waypoints_the_hand_can_hold():
+    """rg eval plans as the planner service does: candidates and tree steps screened by the
+    grasp-feasibility test, so every intermediate waypoint is a pose the open hand can hold (a
+    scorer that accepts only short edges, so a mug quarter turn needs several waypoints)."""
+    import numpy as np
+    from rg_common.contact_geometry import object_shape
+    from rg_common.geometry import Pose, quat_from_axis_angle
+    from rg_planner.core import ThresholdScorer
+    from rg_planner.core.feasible import GraspFeasibility
+    from rg_lab.eval.planning import plan_paths
+
+    pairs = [(Pose.identity(), Pose.of([0.0, 0.004, 0.0], quat_from_axis_angle(axis, np.pi / 2)))
+             for axis in ([1, 0, 0], [0, 1, 0], [0, 0, 1])]
+    plans = plan_paths("mug", pairs, "c2", 20.0, scorer=ThresholdScorer(), model="threshold")
+    middle = np.array([w["pos_m"] + w["quat_wxyz"] for p in plans if p["found"] for w in p["waypoints"][:-1]])
+    assert sum(p["found"] for p in plans) >= 2 and len(middle) >= 4
+    assert GraspFeasibility(object_shape("mug"))(middle).all()
 
 
 def test_trials_run_with_another_waypoint_failure_mode_are_not_resumed(tmp_path):
