@@ -277,7 +277,8 @@ def add_args(p: argparse.ArgumentParser) -> None:
     g.add_argument("--feasibility-check", action=argparse.BooleanOptionalAction, default=True,
                    help="refuse goals of a named object the hand could not hold (reply_err infeasible_pose; default: on)")
     g.add_argument("--feasible-candidates", action=argparse.BooleanOptionalAction, default=True,
-                   help="known objects: draw RRT candidates only among grasp-feasible poses (default: on)")
+                   help="known objects: draw RRT candidates only among grasp-feasible poses and stop every expansion at "
+                        "its first step the hand cannot hold (default: on)")
 
 
 def service_config_from_args(args: argparse.Namespace) -> ServiceConfig:
