@@ -79,6 +79,8 @@ def test_edges_are_planner_steps_from_feasible_poses():
     planner = kinds != KIND_UNIFORM
     assert all(feasible(p) for p in s[planner])  # tree poses are feasible
     assert all(feasible(p) for p in g[kinds == KIND_GOAL])  # and so are goals
+    steps = (kinds == KIND_ROTATION) | (kinds == KIND_TRANSLATION) | (kinds == KIND_WEIGHTED)
+    assert all(feasible(p) for p in g[steps])  # and step ends (the planner stops before an ungraspable step)
     rot, tra, wei = kinds == KIND_ROTATION, kinds == KIND_TRANSLATION, kinds == KIND_WEIGHTED
     assert np.all(d[rot] < 1e-12) and np.all(a[rot] <= math.radians(120) + 1e-9)
     assert np.all(a[tra] < 1e-6) and np.all(d[tra] <= 0.070 + 1e-12)
@@ -176,3 +178,16 @@ def test_a_dying_worker_fails_the_run_instead_of_stalling(tmp_path):
     run = subprocess.run([sys.executable, str(script)], capture_output=True, text=True, timeout=180)
     assert run.returncode != 0
     assert "__main__" in run.stderr and "worker process" in run.stderr
+
+
+def test_step_edges_end_where_the_planner_would_stop():
+    """The planner's expansions stop at their first ungraspable step, so the step edges
+    labelled end before it; without the rule (the old sampler) some end at poses the hand
+    cannot hold (the mug: many such poses)."""
+    feasible = _fast_feasible("mug")
+    only_steps = dict(rotation=0.4, translation=0.2, weighted=0.4, goal=0.0, uniform=0.0)
+    _, g, _ = sample_planner_edges(np.random.default_rng(3), 40, feasible, PlannerEdgeConfig(**only_steps))
+    assert all(feasible(p) for p in g)
+    _, g_old, _ = sample_planner_edges(np.random.default_rng(3), 40, feasible,
+                                       PlannerEdgeConfig(**only_steps, feasible_step_ends=False))
+    assert not all(feasible(p) for p in g_old)

@@ -82,6 +82,11 @@ class PlannerEdgeConfig:
     workspace_half_extent_m: tuple[float, float, float] = WORKSPACE_HALF_EXTENT_M
     pos_tolerance_m: float = POS_TOLERANCE_M
     orient_tolerance: float = ORIENT_TOLERANCE
+    feasible_step_ends: bool = True
+    """A step edge ends at one of the direction's steps before its first pose the hand cannot
+    grasp, as the planner's expansions stop there (``PlannerConfig.feasible_steps``): the edges
+    labelled are the edges the planner asks about. False: any step (the data of
+    ``data/reach_planner/`` before this field; its shards' metadata lack it)."""
 
     def __post_init__(self) -> None:
         shares = self.shares()
@@ -147,6 +152,11 @@ def _step_pair(rng: np.random.Generator, kind: str, cfg: PlannerEdgeConfig, pcfg
         near = _feasible_pose(rng, half, feasible)
         cand = _feasible_pose(rng, half, feasible)
         steps = direction_steps(near, cand, _DIRECTION_OF[kind], pcfg)
+        if cfg.feasible_step_ends:  # the planner's expansion stops at its first ungraspable step
+            held = 0
+            while held < steps.shape[0] and feasible(steps[held]):
+                held += 1
+            steps = steps[:held]
         if steps.shape[0] == 0:
             continue
         goal = steps[int(rng.integers(0, steps.shape[0]))].copy()
