@@ -148,13 +148,12 @@ BEYOND_REACH = Pose.of([0.04, 0.0, 0.0], [1, 0, 0, 0])
 """Twice the workspace's half extent along x: the fingers cannot push the cube there."""
 
 
-def _manipulate_with_scripted_planner(s, answers):
+def _manipulate_with_scripted_planner(s, answers, goal: Pose = GOALS["rot +z 90"]):
     """The test plays the planner (a real queryable on srv/plan): the i-th request gets
     ``answers[i](request)``. Returns the requests, the reply (with the controller's added
     fields) and the progress events."""
     from rg_controller.app import ControllerReply
 
-    goal = GOALS["rot +z 90"]
     asked: list[PlanRequest] = []
 
     def plan(req: PlanRequest) -> PlanReply:
@@ -207,11 +206,15 @@ def test_a_planned_waypoint_that_cannot_be_reached_is_replanned_from_where_the_o
 
 @pytest.mark.slow
 def test_without_a_new_path_the_unreached_waypoint_is_passed_on_the_way_to_the_goal(stack):
-    """The re-plan finds nothing: the controller passes the waypoint and drives on to the goal."""
+    """The re-plan finds nothing: the controller passes the waypoint and drives on to the goal.
+    The goal is the 1 cm shift toward the waypoint (the cube, pushed toward the unreachable
+    waypoint, stops about 1.8 cm short of it, ~7 mm past the goal): with the 90-degree turn the
+    other tests use, the leg from there also stalled now and then on a loaded CI machine, and
+    its own re-plan request made this test's count wrong (3 requests instead of 2)."""
     _, s, _ = stack
     _reset(s)
     nothing = lambda req: PlanReply(False, (), (), 500, 1, 1.0)  # noqa: E731
-    asked, reply, phases = _manipulate_with_scripted_planner(s, [_through_beyond_reach, nothing])
+    asked, reply, phases = _manipulate_with_scripted_planner(s, [_through_beyond_reach, nothing], GOALS["+1 cm x"])
     assert len(asked) == 2
     assert reply.success, reply
     assert reply.replans == 0 and reply.waypoint_status == ("passed", "reached")
