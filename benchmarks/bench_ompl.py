@@ -243,7 +243,7 @@ def _query(kind: str, obj: str, i: int, s: np.ndarray, g: np.ndarray, scorer, fe
     return r
 
 
-def _run_id(a: argparse.Namespace, planners: list[str], executed: set[str]) -> dict:
+def _run_id(a: argparse.Namespace, executed: set[str]) -> dict:
     """What a checkpointed row depends on: rows of another configuration are not reused."""
     return {"budget_s": a.budget_s, "model": a.model, "threshold": a.threshold, "balanced_scores": a.balanced_scores,
             "seed": a.seed, "pairs": a.pairs, "rot_deg": [a.min_rot_deg, a.max_rot_deg], "max_shift_m": a.max_shift_m,
@@ -303,8 +303,7 @@ def main(argv: list[str] | None = None) -> int:
         p.error(f"--execute-planners {sorted(bad)} not among --planners")
     rows_path = a.rows or (a.json + ".rows.jsonl" if a.json else None)
 
-    from rg_common.contact_geometry import object_shape
-    from rg_planner.core.feasible import GraspFeasibility
+    from rg_planner.core.feasible import feasibility_for
     from rg_planner.learn.model import configure_inference
     from rg_planner.learn.registry import load_scorer
     from tqdm import tqdm
@@ -320,10 +319,11 @@ def main(argv: list[str] | None = None) -> int:
                      "threshold": a.threshold, "seed": a.seed,
                      "pairs_rule": {"min_rot_deg": a.min_rot_deg, "max_rot_deg": a.max_rot_deg, "max_shift_m": a.max_shift_m}, "machine": platform.processor() or platform.machine(),
                      "cpus": os.cpu_count(), "loadavg_before": os.getloadavg()}
-    done = _read_rows(rows_path, _run_id(a, planners, executed)) if rows_path else {}
+    run_id = _run_id(a, executed)
+    done = _read_rows(rows_path, run_id) if rows_path else {}
     bar = tqdm(total=len(objects) * a.pairs * len(planners), initial=len(done), unit="query", file=sys.stderr)
     for obj in objects:
-        feasible = GraspFeasibility(object_shape(obj))
+        feasible = feasibility_for(obj)
         starts, goals = make_pairs(obj, a.pairs, a.seed, feasible, a.min_rot_deg, a.max_rot_deg, a.max_shift_m)
         per: dict[str, list[dict]] = {k: [] for k in planners}
         for i, (s, g) in enumerate(zip(starts, goals)):
@@ -332,7 +332,7 @@ def main(argv: list[str] | None = None) -> int:
                     r = _query(kind, obj, i, s, g, scorer, feasible, a, execute=a.execute and kind in executed)
                     if rows_path:
                         with open(rows_path, "a") as f:
-                            f.write(json.dumps({"run": _run_id(a, planners, executed), "object": obj, "pair": i,
+                            f.write(json.dumps({"run": run_id, "object": obj, "pair": i,
                                                 "planner": kind, **r}) + "\n")
                     bar.update()
                 per[kind].append(r)

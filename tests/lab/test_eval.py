@@ -87,9 +87,7 @@ def test_a_planner_success_is_simulated_again_and_recorded_with_its_waypoints(tm
 
 
 def test_plans_made_with_other_score_semantics_are_not_resumed(tmp_path):
-    from rg_lab.eval.planning import check_resumable, model_sha256
-
-    from rg_lab.eval.planning import PLAN_FEASIBILITY
+    from rg_lab.eval.planning import PLAN_FEASIBILITY, check_resumable, model_sha256
 
     plans = {"c2/cube": [{"model": "unified", "model_sha256": model_sha256("unified"), "balanced_scores": False,
                           "timeout_s": 30.0, "feasibility": PLAN_FEASIBILITY}]}

@@ -86,10 +86,11 @@ def _replanner(obj: str, goal: Pose, replan: dict, seed: int):
     sim does not advance while it plans (the service's hand holds its targets meanwhile)."""
     from rg_common import hand
 
-    from .planning import _PLANNER, _feasible, _init_planner
+    from .planning import _PLANNER, _init_planner
 
     def planner(pose: Pose):
         from rg_planner.core import PlannerConfig, plan
+        from rg_planner.core.feasible import feasibility_for
 
         if not hand.in_workspace(pose.position):
             return None
@@ -97,7 +98,7 @@ def _replanner(obj: str, goal: Pose, replan: dict, seed: int):
             _init_planner(replan["model"], replan["balanced_scores"])
             _PLANNER["loaded"] = (replan["model"], replan["balanced_scores"])
         res = plan(pose, goal, _PLANNER["scorer"], obj, PlannerConfig(timeout_s=replan["timeout_s"]), seed=seed,
-                   feasible=_feasible(obj))
+                   feasible=feasibility_for(obj))
         return tuple(res.waypoints[1:]) if res.found else None
 
     return planner

@@ -31,6 +31,11 @@ def model_sha256(model: str) -> str:
     return file_sha256(model_path(model))
 
 
+PLAN_FEASIBILITY = "candidates+steps"
+"""How the plans were screened for grasp feasibility (recorded in every plan; plans made
+without it, before this field existed, are not resumed)."""
+
+
 def check_resumable(out: Path, settings: dict, plans: dict) -> str | None:
     """Why the trials in ``out`` cannot be resumed with these settings and models (None: they can)."""
     path = out / "settings.json"
@@ -84,9 +89,6 @@ def plan_paths(obj: str, pairs: list[tuple[Pose, Pose]], condition: str, timeout
 
 
 _PLANNER: dict = {}
-PLAN_FEASIBILITY = "candidates+steps"
-"""How the plans were screened for grasp feasibility (recorded in every plan; plans made
-without it, before this field existed, are not resumed)."""
 
 
 def _init_planner(model: str, balanced_scores: bool = False) -> None:
@@ -97,26 +99,15 @@ def _init_planner(model: str, balanced_scores: bool = False) -> None:
     _PLANNER["scorer"] = load_scorer(model, use_prior=not balanced_scores)
 
 
-def _feasible(obj: str):
-    """The grasp-feasibility test the planner service gives its planner (``feasible_candidates``,
-    on by default): candidates and tree steps only where the open hand can hold the object."""
-    from rg_common.contact_geometry import object_shape
-    from rg_planner.core.feasible import GraspFeasibility
-
-    f = _PLANNER.setdefault("feasible", {})
-    if obj not in f:
-        f[obj] = GraspFeasibility(object_shape(obj))
-    return f[obj]
-
-
 def _plan_one(job: tuple) -> dict:
     from rg_planner.core import PlannerConfig, plan
+    from rg_planner.core.feasible import feasibility_for  # as the planner service plans (feasible_candidates)
 
     obj, i, start, goal, timeout_s = job
     start = Pose.of(start["pos_m"], start["quat_wxyz"])
     goal = Pose.of(goal["pos_m"], goal["quat_wxyz"])
     t0 = time.perf_counter()
-    res = plan(start, goal, _PLANNER["scorer"], obj, PlannerConfig(timeout_s=timeout_s), seed=i, feasible=_feasible(obj))
+    res = plan(start, goal, _PLANNER["scorer"], obj, PlannerConfig(timeout_s=timeout_s), seed=i, feasible=feasibility_for(obj))
     wall = time.perf_counter() - t0
     wps = [w.to_dict() for w in res.waypoints[1:]] if res.found else [goal.to_dict()]
     return {"found": bool(res.found), "waypoints": wps, "planning_time_s": wall, "timeout_s": timeout_s,

@@ -42,9 +42,8 @@ from rg_common.latest import Latest
 from rg_common.messages import TIMEOUT_MAX_S, PlanEvent, PlanReply, PlanRequest, RollerState
 from rg_common.runtime import ServiceNode
 
-from rg_common.contact_geometry import object_shape
 from rg_planner.core import PlannerConfig, PlanResult, TreeTrace, plan
-from rg_planner.core.feasible import GraspFeasibility
+from rg_planner.core.feasible import feasibility_for
 from rg_planner.learn.registry import RUNTIME_ONNX, RUNTIMES, default_runtime
 from rg_planner.scoring import (
     SOURCE_LEARNED,
@@ -173,7 +172,6 @@ class PlannerApp:
         self.provider = provider
         self.config = config if config is not None else ServiceConfig()
         self._lock = threading.Lock()
-        self._feasibility: dict[str, GraspFeasibility] = {}
         self.answered = 0
         self.found = 0
         self.event_pub = node.publisher(keys.event_plan(node.hand)) if self.config.publish_events else None
@@ -199,7 +197,7 @@ class PlannerApp:
         check_request(req, self.config.max_timeout_s, self.config.check_feasibility)
         scoring = self.provider.for_request(req)
         cfg = replace(self.config.planner, max_iterations=req.max_iterations, timeout_s=req.timeout_s)
-        feasible = self._feasible(req.object) if self.config.feasible_candidates and req.object is not None else None
+        feasible = feasibility_for(req.object) if self.config.feasible_candidates and req.object is not None else None
         result = plan(req.start, req.goal, scoring.scorer, scoring.cloud, cfg, seed=req.seed, clock=self.clock,
                       feasible=feasible)
         if self.node.stopping:
@@ -214,13 +212,6 @@ class PlannerApp:
                  " (time budget ran out)" if result.timed_out else "")
         self._publish(result)
         return reply
-
-    def _feasible(self, name: str) -> GraspFeasibility:
-        with self._lock:
-            f = self._feasibility.get(name)
-            if f is None:
-                f = self._feasibility[name] = GraspFeasibility(object_shape(name))
-            return f
 
     def _publish(self, result: PlanResult) -> None:
         if self.event_pub is None:

@@ -18,10 +18,11 @@ Pure (numpy and rg_common).
 from __future__ import annotations
 
 from dataclasses import dataclass, field
+from functools import lru_cache
 
 import numpy as np
 from rg_common import hand
-from rg_common.contact_geometry import BoxShape, closest_point
+from rg_common.contact_geometry import BoxShape, closest_point, object_shape
 from rg_common.quat import POS, QUAT, quat_to_matrix_many
 
 WORKSPACE_MARGIN_M = 0.005
@@ -64,3 +65,9 @@ class GraspFeasibility:
         gap = closest_point(self.shape, local.reshape(-1, 3)).distance_m.reshape(n, 8) - hand.ROLLER_RADIUS_M
         nf = len(hand.FINGERS)
         return inside & np.all(gap[:, :nf] >= 0, axis=1) & np.all(gap[:, nf:] <= 0, axis=1)
+
+
+@lru_cache(maxsize=None)
+def feasibility_for(object_name: str) -> GraspFeasibility:
+    """The test for a known object (built once per process and object; it is immutable)."""
+    return GraspFeasibility(object_shape(object_name))

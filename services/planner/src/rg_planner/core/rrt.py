@@ -334,16 +334,15 @@ def _score_steps(near: np.ndarray, steps: list[np.ndarray], score: _CountingScor
     return out
 
 
+def _leading(ok: np.ndarray) -> int:
+    """Number of leading True entries (an expansion stops at its first failing step)."""
+    bad = np.flatnonzero(~ok)
+    return int(bad[0]) if bad.size else int(ok.shape[0])
+
+
 def _cut(scores: np.ndarray, threshold: float) -> int:
     """Number of leading steps that are reachable (the expansion stops at the first failure)."""
-    bad = np.flatnonzero(~(scores > threshold))
-    return int(bad[0]) if bad.size else int(scores.shape[0])
-
-
-def _held_run(held: np.ndarray) -> int:
-    """Number of leading steps the hand can grasp."""
-    bad = np.flatnonzero(~held)
-    return int(bad[0]) if bad.size else int(held.shape[0])
+    return _leading(scores > threshold)
 
 
 @dataclass
@@ -453,7 +452,7 @@ def _search(start: np.ndarray, goal: np.ndarray, score: _CountingScorer, cfg: Pl
         if feasible is not None and cfg.feasible_steps:  # and at the first step the hand cannot hold
             held = np.asarray(feasible(np.vstack(steps)), dtype=bool).reshape(-1)
             ends = np.cumsum([s.shape[0] for s in steps])
-            cuts = [min(c, _held_run(h)) for c, h in zip(cuts, np.split(held, ends[:-1]))]
+            cuts = [min(c, _leading(h)) for c, h in zip(cuts, np.split(held, ends[:-1]))]
         kept = [(s[:c], sc[:c]) for s, sc, c in zip(steps, step_scores, cuts)]
         new = np.vstack([p for p, _ in kept])
         new_scores = np.concatenate([sc for _, sc in kept])
