@@ -93,11 +93,21 @@ def describe_pose(p: Pose) -> str:
     return f"{where}, rot {ang:.1f} deg about [{axis[0]:+.2f}, {axis[1]:+.2f}, {axis[2]:+.2f}]"
 
 
+def _floor_str(x: float, decimals: int) -> str:
+    """``x`` with ``decimals`` decimals, rounded down: a value below a threshold never prints as
+    the threshold itself (0.049996 with five decimals rounds to 0.05000, here 0.04999)."""
+    if not math.isfinite(x):
+        return str(x)
+    # the 1e-9 keeps a value stored just below a printed decimal (0.14 mm = 0.13999...) at it
+    return f"{math.floor(x * 10 ** decimals + 1e-9) / 10 ** decimals:.{decimals}f}"
+
+
 def describe_errors(pos_error_m: float, orientation_error: float) -> str:
-    """Position and eq. 5 orientation errors for people; five decimals of e_q so that a success
-    (e_q < 0.05) never prints as the threshold itself."""
+    """Position and eq. 5 orientation errors for people, both rounded down (``_floor_str``) so
+    that a success (e_p < 5 mm, e_q < 0.05) never prints as the threshold itself."""
     deg = math.degrees(4 * math.asin(min(1.0, orientation_error / math.sqrt(2))))
-    return f"position {1000 * pos_error_m:.2f} mm, orientation {orientation_error:.5f} (eq. 5, {deg:.1f} deg)"
+    return (f"position {_floor_str(1000 * pos_error_m, 2)} mm, orientation {_floor_str(orientation_error, 5)} "
+            f"(eq. 5, {deg:.1f} deg)")
 
 
 def _open(args: argparse.Namespace) -> zenoh.Session:
