@@ -17,6 +17,7 @@ from rg_lab.data.dataset import read_dataset
 from rg_lab.data.planner_edges import (
     KIND_GOAL,
     KIND_ROTATION,
+    KIND_SELECTED,
     KIND_TRANSLATION,
     KIND_UNIFORM,
     KIND_WEIGHTED,
@@ -48,7 +49,7 @@ def test_kind_counts_follow_the_shares_and_sum_to_n():
         for k, share in cfg.shares().items():
             assert abs(c[k] - n * share) < 1.0
     assert kind_counts(10, PlannerEdgeConfig(rotation=1.0, translation=0, weighted=0, goal=0, uniform=0)) == {
-        KIND_ROTATION: 10, KIND_TRANSLATION: 0, KIND_WEIGHTED: 0, KIND_GOAL: 0, KIND_UNIFORM: 0}
+        KIND_ROTATION: 10, KIND_TRANSLATION: 0, KIND_WEIGHTED: 0, KIND_GOAL: 0, KIND_UNIFORM: 0, KIND_SELECTED: 0}
 
 
 def test_bad_shares_are_refused():

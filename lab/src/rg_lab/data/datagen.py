@@ -9,7 +9,12 @@ pairs and write labelled Parquet shards (``dataset.py``).
 
 ``--distribution planner`` draws the planner's own edges (:mod:`rg_lab.data.planner_edges`:
 steps from grasp-feasible tree poses, goal connections, uniform pairs; every row's kind in the
-shard's metadata) instead of uniform pairs; keep the two in separate folders.
+shard's metadata) instead of uniform pairs; keep the two in separate folders. The ``selected``
+kind (``--edge-shares selected=1 --selector both``) labels the edges of the paths the planner
+finds with the shipped models (:mod:`rg_lab.data.selected_edges`), the second data round:
+
+    rg lab datagen --object mug --out data/reach_planner --distribution planner --shards 6 \
+        --edge-shares selected=1 --rebalance 0
 
 Per object and shard index ``k`` (shards already on disk are skipped, so an interrupted run
 resumes where it stopped and redraws nothing):
@@ -72,6 +77,7 @@ from rg_lab.data.sampling import (
     shard_rng,
 )
 from rg_lab.data.planner_edges import KINDS, PlannerEdgeConfig, grasp_feasible_for, sample_planner_edges
+from rg_lab.data.selected_edges import planner_query, selector_models
 from rg_lab.data.symmetry import TRAINING_EXCLUDED
 
 DISTRIBUTION_UNIFORM = "uniform"
@@ -262,11 +268,25 @@ def _distribution_meta(cfg: DatagenConfig, kinds: np.ndarray | None, keep: np.nd
     if cfg.distribution == DISTRIBUTION_UNIFORM:
         return {"distribution": DISTRIBUTION_UNIFORM}
     meta: dict[str, Any] = {"distribution": DISTRIBUTION_PLANNER, "planner_edges": cfg.edges.to_dict()}
+    if cfg.edges.selected > 0:
+        meta["selector_models"] = selector_model_hashes(cfg.object_name, cfg.edges.selector)
     if kinds is not None:
         kept = [str(k) for k in np.asarray(kinds, dtype=object)[keep]]
         meta["kinds"] = kept
         meta["kind_counts"] = {k: kept.count(k) for k in KINDS}
     return meta
+
+
+SELECTOR_SEED_STRIDE = 100_000
+"""Planner seed of a shard's selector queries: shard index x stride + query index."""
+
+
+def selector_model_hashes(object_name: str, selector: str) -> dict[str, str]:
+    """SHA-256 of each shipped model whose plans give a shard's selected edges."""
+    from rg_lab.train.card import file_sha256
+    from rg_planner.learn.registry import model_path
+
+    return {m: file_sha256(model_path(m)) for m in selector_models(object_name, selector)}
 
 
 def draw_pairs(cfg: DatagenConfig, shard_index: int, feasible=None) -> tuple[np.ndarray, np.ndarray, np.ndarray | None]:
@@ -277,7 +297,11 @@ def draw_pairs(cfg: DatagenConfig, shard_index: int, feasible=None) -> tuple[np.
         starts, goals = sample_pairs(rng, cfg.pairs_per_shard, cfg.sampling)
         return starts, goals, None
     feasible = feasible if feasible is not None else grasp_feasible_for(cfg.object_name)
-    return sample_planner_edges(rng, cfg.pairs_per_shard, feasible, cfg.edges, cfg.sampling)
+    query = None
+    if cfg.edges.selected > 0:  # the planner's own searches, with the shipped models (selected_edges)
+        query = planner_query(cfg.object_name, cfg.edges.selector, cfg.edges.selector_timeout_s,
+                              seed=shard_index * SELECTOR_SEED_STRIDE)
+    return sample_planner_edges(rng, cfg.pairs_per_shard, feasible, cfg.edges, cfg.sampling, plan_query=query)
 
 
 def generate(cfg: DatagenConfig, out: str | Path, runner: Runner = sim_runner, progress: bool = True,
@@ -377,6 +401,9 @@ def main(argv: list[str] | None = None) -> int:
     p.add_argument("--edge-shares", metavar="KIND=SHARE,...", default=None,
                    help="planner distribution: shares of " + ", ".join(KINDS) + " summing to 1 (default: "
                         + ", ".join(f"{k}={v:g}" for k, v in PlannerEdgeConfig().shares().items()) + ")")
+    p.add_argument("--selector", choices=("both", "unified", "own"), default=PlannerEdgeConfig.selector,
+                   help="planner distribution, 'selected' share > 0: the shipped model(s) whose found paths give "
+                        "the selected edges (rg_lab.data.selected_edges); default: %(default)s")
     p.add_argument("--max-rel-rot-deg", type=float, default=None,
                    help="uniform pairs: largest relative rotation (default: 180)")
     p.add_argument("--rel-rot", choices=(REL_ROT_UNIFORM_ANGLE, REL_ROT_HAAR), default=None,
@@ -389,7 +416,7 @@ def main(argv: list[str] | None = None) -> int:
         sampling = PairSamplingConfig(**{k: v for k, v in (
             ("max_rel_rot_rad", None if a.max_rel_rot_deg is None else math.radians(a.max_rel_rot_deg)),
             ("rel_rot", a.rel_rot)) if v is not None})
-        edges = PlannerEdgeConfig(**parse_shares(a.edge_shares)) if a.edge_shares else PlannerEdgeConfig()
+        edges = PlannerEdgeConfig(**(parse_shares(a.edge_shares) if a.edge_shares else {}), selector=a.selector)
         if a.edge_shares and a.distribution != DISTRIBUTION_PLANNER:
             raise ValueError("--edge-shares needs --distribution planner")
         cfg = DatagenConfig(a.object, a.shards, a.pairs_per_shard, a.rebalance, a.seed, a.steps, a.processes,

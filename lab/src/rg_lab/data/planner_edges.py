@@ -24,6 +24,10 @@ the query's goal, 35-176 deg). The uniform training pairs had 0.4 % under 3 mm a
 ``uniform``
     :func:`rg_lab.data.sampling.sample_pairs` (the data box, relative angle uniform 0-180 deg), the
     earlier training distribution, so the classifier still sees long pairs.
+``selected``
+    The edges of the paths the planner finds with a shipped model on random feasible queries
+    (:mod:`rg_lab.data.selected_edges`): the edges a search picks, where the model's precision is
+    lowest (data aggregation; default share 0, the second data round sets it).
 
 Pairs within the controller's success tolerance are redrawn (as in ``sampling``). Every pair
 says which kind it is (``kinds``). Feasibility is tested with ``grasp_feasibility`` one pose at
@@ -45,6 +49,7 @@ from rg_common.quat import QUAT, canonical, quat_from_axis_angle_many, quat_mul_
 from rg_planner.core import PlannerConfig, direction_steps
 from rg_planner.core.config import DIRECTION_ROTATION, DIRECTION_TRANSLATION, DIRECTION_WEIGHTED
 
+from rg_lab.data.selected_edges import PlanQuery, selected_edges
 from rg_lab.data.sampling import POS_TOLERANCE_M, ORIENT_TOLERANCE, PairSamplingConfig, sample_pairs, within_tolerance
 
 KIND_ROTATION = "rotation"
@@ -52,7 +57,9 @@ KIND_TRANSLATION = "translation"
 KIND_WEIGHTED = "weighted"
 KIND_GOAL = "goal"
 KIND_UNIFORM = "uniform"
-KINDS = (KIND_ROTATION, KIND_TRANSLATION, KIND_WEIGHTED, KIND_GOAL, KIND_UNIFORM)
+KIND_SELECTED = "selected"
+KINDS = (KIND_ROTATION, KIND_TRANSLATION, KIND_WEIGHTED, KIND_GOAL, KIND_UNIFORM, KIND_SELECTED)
+SELECTORS = ("both", "unified", "own")
 _DIRECTION_OF = {KIND_ROTATION: DIRECTION_ROTATION, KIND_TRANSLATION: DIRECTION_TRANSLATION,
                  KIND_WEIGHTED: DIRECTION_WEIGHTED}
 MAX_FEASIBLE_DRAWS = 400
@@ -75,6 +82,12 @@ class PlannerEdgeConfig:
     weighted: float = 0.30
     goal: float = 0.15
     uniform: float = 0.15
+    selected: float = 0.0
+    selector: str = "both"
+    """``selected`` edges come from plans with the ``unified`` model, the object's ``own`` model or
+    ``both`` (queries alternate)."""
+    selector_timeout_s: float = 2.0
+    """Planning budget of each selector query (the planner service's default is 5 s)."""
     step_pos_m: float = PlannerConfig.step_pos_m
     step_rot_rad: float = PlannerConfig.step_rot_rad
     max_extend_pos_m: float = PlannerConfig.max_extend_pos_m
@@ -94,6 +107,10 @@ class PlannerEdgeConfig:
             raise ValueError(f"PlannerEdgeConfig shares must be finite and >= 0, got {shares}")
         if abs(sum(shares.values()) - 1.0) > 1e-9:
             raise ValueError(f"PlannerEdgeConfig shares must sum to 1, got {sum(shares.values())} ({shares})")
+        if self.selector not in SELECTORS:
+            raise ValueError(f"selector must be one of {SELECTORS}, got {self.selector!r}")
+        if not (math.isfinite(self.selector_timeout_s) and self.selector_timeout_s > 0):
+            raise ValueError(f"selector_timeout_s must be > 0, got {self.selector_timeout_s}")
         # the planner validates its own step settings
         self.planner_config()
 
@@ -186,10 +203,13 @@ def _goal_pair(rng: np.random.Generator, cfg: PlannerEdgeConfig, half: np.ndarra
 
 def sample_planner_edges(rng: np.random.Generator, n: int, feasible: Feasible,
                          cfg: PlannerEdgeConfig | None = None,
-                         uniform_cfg: PairSamplingConfig | None = None) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+                         uniform_cfg: PairSamplingConfig | None = None,
+                         plan_query: PlanQuery | None = None) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
     """``n`` pairs ``(starts, goals, kinds)`` as described in the module docstring; ``kinds`` is an
     object array of :data:`KINDS` names. The kinds come in a random order (``rng``); their counts
-    are :func:`kind_counts`. ``feasible``: e.g. :func:`grasp_feasible_for` (object name)."""
+    are :func:`kind_counts`. ``feasible``: e.g. :func:`grasp_feasible_for` (object name).
+    ``plan_query`` (needed when ``cfg.selected > 0``): the planner that selects edges, e.g.
+    :func:`rg_lab.data.selected_edges.planner_query`; the selected edges keep their path order."""
     cfg = cfg or PlannerEdgeConfig()
     counts = kind_counts(n, cfg)
     pcfg = cfg.planner_config()
@@ -201,8 +221,15 @@ def sample_planner_edges(rng: np.random.Generator, n: int, feasible: Feasible,
     if uniform_rows.size:
         s, g = sample_pairs(rng, int(uniform_rows.size), uniform_cfg)
         starts[uniform_rows], goals[uniform_rows] = s, g
+    selected_rows = np.flatnonzero(order == KIND_SELECTED)
+    if selected_rows.size:
+        if plan_query is None:
+            raise ValueError("selected edges need a plan_query (rg_lab.data.selected_edges.planner_query)")
+        s, g, _ = selected_edges(rng, int(selected_rows.size), lambda: _feasible_pose(rng, half, feasible), plan_query,
+                                 lambda a, b: _trivial(a, b, cfg))
+        starts[selected_rows], goals[selected_rows] = s, g
     for i, kind in enumerate(order):
-        if kind == KIND_UNIFORM:
+        if kind in (KIND_UNIFORM, KIND_SELECTED):
             continue
         if kind == KIND_GOAL:
             starts[i], goals[i] = _goal_pair(rng, cfg, half, feasible)
