@@ -283,10 +283,11 @@ SELECTOR_SEED_STRIDE = 100_000
 
 def selector_model_hashes(object_name: str, selector: str) -> dict[str, str]:
     """SHA-256 of each shipped model whose plans give a shard's selected edges."""
-    from rg_lab.train.card import file_sha256
+    import hashlib
+
     from rg_planner.learn.registry import model_path
 
-    return {m: file_sha256(model_path(m)) for m in selector_models(object_name, selector)}
+    return {m: hashlib.sha256(model_path(m).read_bytes()).hexdigest() for m in selector_models(object_name, selector)}
 
 
 def draw_pairs(cfg: DatagenConfig, shard_index: int, feasible=None) -> tuple[np.ndarray, np.ndarray, np.ndarray | None]:
