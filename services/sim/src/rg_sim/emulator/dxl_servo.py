@@ -103,7 +103,8 @@ class Servo:
         if 0 < w < 0xFF and self.last_rx_s is not None and now_s - self.last_rx_s > w * hw.WATCHDOG_UNIT_MS * 1e-3:
             self.t[Reg.BUS_WATCHDOG] = 0xFF
             self.put(Reg.GOAL_POSITION, 4, self.get(Reg.PRESENT_POSITION, 4, signed=True))
-            self.watchdog_trips.append(now_s)
+            # the moment the servo's timer expired (the emulator's loop may check it late)
+            self.watchdog_trips.append(self.last_rx_s + w * hw.WATCHDOG_UNIT_MS * 1e-3)
             return True
         return False
 

@@ -137,7 +137,9 @@ class TeensyDevice:
         if (self.configured and not self.watchdog_tripped and self.last_rx_s is not None
                 and now_s - self.last_rx_s > self.watchdog_ms * 1e-3):
             self.watchdog_tripped = True
-            self.watchdog_trips.append(now_s)
+            # the moment the board's timer expired: a hardware timer does not wait for this
+            # emulator's loop, which on a loaded machine may check it some milliseconds late
+            self.watchdog_trips.append(self.last_rx_s + self.watchdog_ms * 1e-3)
             self.hold_here()
         for i in range(tp.N_CHANNELS):
             u = 0.0
