@@ -40,7 +40,7 @@ def _far(a, b):
 
 def test_edges_are_the_found_paths_consecutive_edges_in_order_cut_at_n():
     fake = FakePlanner()
-    s, g, sc = selected_edges(np.random.default_rng(0), 4, lambda: _row(0.0), fake, lambda a, b: not _far(a, b))
+    s, g, sc = selected_edges(4, lambda: _row(0.0), fake, lambda a, b: not _far(a, b))
     # query 0: 1 edge (0->10), query 1: 2 edges (0->10, 10->20), query 2: no path, query 3: 4 edges, cut after 1
     assert fake.queries == [0, 1, 2, 3]
     np.testing.assert_allclose(s[:, 0] * 1000, [0, 0, 10, 0], atol=1e-9)
@@ -53,9 +53,9 @@ def test_trivial_edges_are_skipped_and_a_planner_that_finds_nothing_fails_loudly
         return [_row(0.0), _row(1.0), _row(2.0)], [0.9, 0.9]
 
     with pytest.raises(RuntimeError, match="selected edges"):
-        selected_edges(np.random.default_rng(0), 2, lambda: _row(0.0), tiny, lambda a, b: not _far(a, b))
+        selected_edges(2, lambda: _row(0.0), tiny, lambda a, b: not _far(a, b))
     with pytest.raises(RuntimeError):
-        selected_edges(np.random.default_rng(0), 1, lambda: _row(0.0), lambda s, g, i: ([], []), lambda a, b: False)
+        selected_edges(1, lambda: _row(0.0), lambda s, g, i: ([], []), lambda a, b: False)
 
 
 def test_selected_kind_in_the_sampler_and_its_config():

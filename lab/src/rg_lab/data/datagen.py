@@ -62,6 +62,7 @@ from rg_lab.data.dataset import (
     ShardMeta,
     completed_shards,
     episode_ids,
+    file_sha256,
     read_shard,
     shard_name,
     write_shard,
@@ -76,7 +77,7 @@ from rg_lab.data.sampling import (
     sample_pairs,
     shard_rng,
 )
-from rg_lab.data.planner_edges import KINDS, PlannerEdgeConfig, grasp_feasible_for, sample_planner_edges
+from rg_lab.data.planner_edges import KINDS, SELECTORS, PlannerEdgeConfig, grasp_feasible_for, sample_planner_edges
 from rg_lab.data.selected_edges import planner_query, selector_models
 from rg_lab.data.symmetry import TRAINING_EXCLUDED
 
@@ -283,11 +284,9 @@ SELECTOR_SEED_STRIDE = 100_000
 
 def selector_model_hashes(object_name: str, selector: str) -> dict[str, str]:
     """SHA-256 of each shipped model whose plans give a shard's selected edges."""
-    import hashlib
-
     from rg_planner.learn.registry import model_path
 
-    return {m: hashlib.sha256(model_path(m).read_bytes()).hexdigest() for m in selector_models(object_name, selector)}
+    return {m: file_sha256(model_path(m)) for m in selector_models(object_name, selector)}
 
 
 def draw_pairs(cfg: DatagenConfig, shard_index: int, feasible=None) -> tuple[np.ndarray, np.ndarray, np.ndarray | None]:
@@ -402,7 +401,7 @@ def main(argv: list[str] | None = None) -> int:
     p.add_argument("--edge-shares", metavar="KIND=SHARE,...", default=None,
                    help="planner distribution: shares of " + ", ".join(KINDS) + " summing to 1 (default: "
                         + ", ".join(f"{k}={v:g}" for k, v in PlannerEdgeConfig().shares().items()) + ")")
-    p.add_argument("--selector", choices=("both", "unified", "own"), default=PlannerEdgeConfig.selector,
+    p.add_argument("--selector", choices=SELECTORS, default=PlannerEdgeConfig.selector,
                    help="planner distribution, 'selected' share > 0: the shipped model(s) whose found paths give "
                         "the selected edges (rg_lab.data.selected_edges); default: %(default)s")
     p.add_argument("--max-rel-rot-deg", type=float, default=None,

@@ -43,6 +43,7 @@ train/validation split is drawn over those groups (``train.split_by_group``), be
 
 from __future__ import annotations
 
+import hashlib
 import json
 import os
 import re
@@ -390,6 +391,15 @@ def read_shard(path: str | os.PathLike) -> tuple[PairTable, ShardMeta]:
     meta = ShardMeta.from_json(raw)
     table = PairTable.from_arrow(t)
     return table, meta
+
+
+def file_sha256(path: str | os.PathLike) -> str:
+    """SHA-256 of a file (shards, models), read in 1 MiB blocks."""
+    h = hashlib.sha256()
+    with open(path, "rb") as fh:
+        for block in iter(lambda: fh.read(1 << 20), b""):
+            h.update(block)
+    return h.hexdigest()
 
 
 def shard_paths(folder: str | os.PathLike, objects: Iterable[str] | None = None) -> list[Path]:

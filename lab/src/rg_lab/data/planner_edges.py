@@ -225,7 +225,7 @@ def sample_planner_edges(rng: np.random.Generator, n: int, feasible: Feasible,
     if selected_rows.size:
         if plan_query is None:
             raise ValueError("selected edges need a plan_query (rg_lab.data.selected_edges.planner_query)")
-        s, g, _ = selected_edges(rng, int(selected_rows.size), lambda: _feasible_pose(rng, half, feasible), plan_query,
+        s, g, _ = selected_edges(int(selected_rows.size), lambda: _feasible_pose(rng, half, feasible), plan_query,
                                  lambda a, b: _trivial(a, b, cfg))
         starts[selected_rows], goals[selected_rows] = s, g
     for i, kind in enumerate(order):

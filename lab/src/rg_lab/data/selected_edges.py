@@ -32,13 +32,11 @@ MAX_QUERIES_PER_EDGE = 20
 """Queries tried per wanted edge before giving up (a model that finds no path at all)."""
 
 
-def selected_edges(rng: np.random.Generator, n: int, draw_pose: Callable[[], np.ndarray], plan_query: PlanQuery,
+def selected_edges(n: int, draw_pose: Callable[[], np.ndarray], plan_query: PlanQuery,
                    trivial: Callable[[np.ndarray, np.ndarray], bool]) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
     """``n`` edges ``(starts, goals, scores)`` taken in order from the paths ``plan_query`` finds
-    for queries ``(draw_pose(), draw_pose())``; trivial edges (within the success tolerance) are
-    skipped; the last path is cut at ``n``. ``rng`` is not drawn from here (``draw_pose`` holds
-    its own); it is the argument of symmetry with the other samplers."""
-    del rng
+    for queries ``(draw_pose(), draw_pose())`` (``draw_pose`` holds the random stream); trivial
+    edges (within the success tolerance) are skipped; the last path is cut at ``n``."""
     starts, goals, scores = [], [], []
     queries = 0
     while len(starts) < n:

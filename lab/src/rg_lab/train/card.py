@@ -25,6 +25,8 @@ import sys
 from pathlib import Path
 from typing import Any
 
+from rg_lab.data.dataset import file_sha256  # noqa: F401 - re-exported (fresh, revalidate, train_all)
+
 CARD_NAME = "MODEL_CARD.md"
 SIDECAR_SUFFIX = ".json"
 FRESH_SUFFIX = ".fresh.json"
@@ -67,14 +69,6 @@ def load_json(path: Path) -> dict[str, Any] | None:
 def folder_files(folder: Path) -> list[Path]:
     """Regular files in the folder (not the card itself, not hidden temporaries)."""
     return sorted(p for p in folder.iterdir() if p.is_file() and p.name != CARD_NAME and not p.name.startswith("."))
-
-
-def file_sha256(path: Path) -> str:
-    h = hashlib.sha256()
-    with open(path, "rb") as fh:
-        for block in iter(lambda: fh.read(1 << 20), b""):
-            h.update(block)
-    return h.hexdigest()
 
 
 # ------------------------------------------------------------------------ formatting
