@@ -22,9 +22,51 @@ def test_masses():
         else:
             assert m.mass_kg() == ob.SINGLE_PART_MASS_KG
     assert ob.object_model("cube_w_opening").multi_part and ob.object_model("mug").multi_part
-    # the open cube is the cube minus its 48 mm pocket
-    vol = 0.068 ** 3 - 0.048 * 0.048 * 0.048
-    assert ob.object_model("cube_w_opening").volume_m3() == pytest.approx(vol, rel=1e-6)
+    # the open cube is the cube minus its 48 mm pocket, less what its 5 mm edge rounding removes:
+    # at most the 12 outer edges' and the 4 rim edges' (1 - pi/4) r^2 per metre of edge
+    sharp = 0.068 ** 3 - 0.048 * 0.048 * 0.048
+    r = ob.CUBE_OPENING_EDGE_ROUND_M
+    loss_bound = (12 * 0.068 + 2 * 4 * 0.068) * (1 - np.pi / 4) * r * r  # outer edges + the rim's inner and outer edges
+    vol = ob.object_model("cube_w_opening").volume_m3()
+    assert sharp - 2 * loss_bound < vol < sharp
+
+
+def test_union_volume_counts_overlaps_once():
+    # two 20 mm cubes overlapping in a 10 x 20 x 20 mm slab: 1.5 cubes of union (closed form)
+    a = ob._box((0, 0, 0), (0.02, 0.02, 0.02))
+    b = ob._box((0.01, 0, 0), (0.03, 0.02, 0.02))
+    m = ob.ObjectModel("two", (a, b))
+    assert m.volume_m3() == pytest.approx(1.5 * 0.02 ** 3, rel=1e-3)
+    # a sharp box inside a rounded one adds nothing: the union is the swept box
+    outer = ob._box((-0.02, -0.02, -0.02), (0.02, 0.02, 0.02), 0.006)
+    inner = ob._box((-0.01, -0.01, -0.01), (0.01, 0.01, 0.01))
+    assert ob.ObjectModel("nested", (outer, inner)).volume_m3() == pytest.approx(outer.volume_m3(), rel=2e-3)
+    # disjoint parts: exactly the sum
+    far = ob._box((0.05, 0, 0), (0.06, 0.01, 0.01))
+    assert ob.ObjectModel("apart", (a, far)).union_fraction() == 1.0
+
+
+def test_sim_object_mass_is_the_union_mass():
+    """MuJoCo integrates each geom's own mesh at the scaled density: the body weighs mass_kg."""
+    import mujoco
+
+    from rg_sim.mjcf import build_model
+
+    for name in ("cube_w_opening", "mug", "prism_w_handle", "cube"):
+        model = build_model(name, 0.002)
+        body = mujoco.mj_name2id(model, mujoco.mjtObj.mjOBJ_BODY, "object")
+        assert model.body_mass[body] == pytest.approx(ob.object_model(name).mass_kg(), rel=1e-4), name
+
+
+def test_cup_edges_are_rounded():
+    """The authors' clouds of the open cube and the mug have rounded outer edges; ours are rounded
+    by half the wall: a point just inside the sharp corner is outside the object."""
+    for name, wall in (("cube_w_opening", ob.CUBE_OPENING_WALL_M), ("mug", ob.MUG_WALL_M)):
+        m = ob.object_model(name)
+        o, r = 0.034, wall / 2
+        probe = np.array([[o - 0.2 * r, -(o - 0.2 * r), 0.0]])  # near a vertical outer edge
+        assert not m.inside(probe)[0], name
+        assert m.inside(np.array([[o - 0.2 * r, 0.0, 0.0]]))[0], name  # the flat face is still there
 
 
 def test_rounded_cube_volume_is_the_swept_box():

@@ -9,8 +9,8 @@ the planner's point clouds and the controller's contact geometry all use the sam
 Sizes come from :mod:`rg_common.objects` (the facts sheet); the inner details (wall
 thickness, floor height, handle shape, edge radius) were read off the authors' point clouds
 and are listed in ``model/README.md``. Single-part objects weigh ``SINGLE_PART_MASS_KG``;
-multi-part objects have density ``MULTI_PART_DENSITY_KG_M3`` (parts do not overlap, so the
-volume is counted once).
+multi-part objects have density ``MULTI_PART_DENSITY_KG_M3`` over the union's volume (where
+rounded parts overlap, the overlap is counted once: ``ObjectModel.part_density_kg_m3``).
 """
 
 from __future__ import annotations
@@ -72,6 +72,33 @@ class Part:
         return v, tri
 
 
+VOLUME_GRID_M = 0.0005
+"""Cell size of the union-volume count (cell centres never lie on a whole-millimetre face)."""
+
+
+def _inside_swept_box(part: Part, pts: np.ndarray) -> np.ndarray:
+    inner = np.asarray(part.half_m) - part.round_m
+    excess = np.maximum(np.abs(pts - np.asarray(part.centre_m)) - inner, 0.0)
+    return np.einsum("ij,ij->i", excess, excess) <= part.round_m ** 2
+
+
+@cache
+def _union_fraction(parts: tuple[Part, ...]) -> float:
+    if len(parts) < 2:
+        return 1.0
+    lo = np.min([np.asarray(p.centre_m) - p.half_m for p in parts], axis=0)
+    hi = np.max([np.asarray(p.centre_m) + p.half_m for p in parts], axis=0)
+    axes = [np.arange(a + VOLUME_GRID_M / 2, b, VOLUME_GRID_M) for a, b in zip(lo, hi)]
+    union = total = 0
+    for x in axes[0]:  # one slab of cells at a time keeps the memory small
+        yy, zz = np.meshgrid(axes[1], axes[2], indexing="ij")
+        pts = np.column_stack([np.full(yy.size, x), yy.ravel(), zz.ravel()])
+        inside = np.stack([_inside_swept_box(p, pts) for p in parts])
+        union += int(inside.any(axis=0).sum())
+        total += int(inside.sum())
+    return union / total
+
+
 def _rounded_box_vertices(half: tuple[float, float, float], r: float) -> np.ndarray:
     inner = np.asarray(half) - r
     if np.any(inner < 0):
@@ -104,10 +131,22 @@ class ObjectModel:
         return len(self.parts) > 1
 
     def volume_m3(self) -> float:
-        return sum(p.volume_m3() for p in self.parts)
+        """Volume of the union: the parts' hull volumes, less what overlapping parts share
+        (``union_fraction``)."""
+        return self.union_fraction() * sum(p.volume_m3() for p in self.parts)
+
+    def union_fraction(self) -> float:
+        """Volume of the union over the sum of the parts' volumes (1 when no two parts overlap),
+        counted on a grid of ``VOLUME_GRID_M`` cells with each part as its exact swept box."""
+        return _union_fraction(self.parts)
 
     def mass_kg(self) -> float:
         return MULTI_PART_DENSITY_KG_M3 * self.volume_m3() if self.multi_part else SINGLE_PART_MASS_KG
+
+    def part_density_kg_m3(self) -> float:
+        """Density to give each part's geom so that the parts together weigh ``mass_kg`` (overlaps
+        count once): the nominal density scaled by ``union_fraction``."""
+        return MULTI_PART_DENSITY_KG_M3 * self.union_fraction()
 
     def bounds_m(self) -> tuple[np.ndarray, np.ndarray]:
         v = np.concatenate([p.vertices() for p in self.parts])
@@ -174,15 +213,19 @@ def _box(lo, hi, round_m: float = 0.0) -> Part:
     return Part(c, h, round_m)  # type: ignore[arg-type]
 
 
-def _open_box(outer_half: float, wall_m: float, z_bottom: float, z_top: float, z_floor: float) -> list[Part]:
-    """A square cup: a floor slab and four walls that do not overlap (for density-based mass)."""
+def _open_box(outer_half: float, wall_m: float, z_bottom: float, z_top: float, z_floor: float, round_m: float) -> list[Part]:
+    """A square cup with rounded edges: a floor slab under the whole footprint and four walls of
+    full height, each a box swept by a sphere of ``round_m``. The parts overlap (rounded parts
+    that only touched would leave grooves along their seams); the mass counts the union once
+    (``ObjectModel.volume_m3``)."""
     o, i = outer_half, outer_half - wall_m
+    r = round_m
     return [
-        _box((-o, -o, z_bottom), (o, o, z_floor)),
-        _box((-o, -o, z_floor), (-i, o, z_top)),
-        _box((i, -o, z_floor), (o, o, z_top)),
-        _box((-i, -o, z_floor), (i, -i, z_top)),
-        _box((-i, i, z_floor), (i, o, z_top)),
+        _box((-o, -o, z_bottom), (o, o, z_floor), r),
+        _box((-o, -o, z_bottom), (-i, o, z_top), r),
+        _box((i, -o, z_bottom), (o, o, z_top), r),
+        _box((-o, -o, z_bottom), (o, -i, z_top), r),
+        _box((-o, i, z_bottom), (o, o, z_top), r),
     ]
 
 
@@ -201,9 +244,16 @@ EDGE_ROUND_M = 0.008
 RECTANGULAR_EDGE_ROUND_M = 0.006
 CUBE_OPENING_WALL_M = 0.010
 CUBE_OPENING_FLOOR_Z_M = -0.014
+CUBE_OPENING_EDGE_ROUND_M = CUBE_OPENING_WALL_M / 2
+"""The authors' open-cube cloud has the cube's rounded edges (its flat faces end 8 mm before an
+edge, as the cube's); a 10 mm wall swept by a sphere allows 5 mm at most, so the cup's edges
+are rounded by half its wall (the rim is then a half cylinder)."""
 MUG_WALL_M = 0.008
 MUG_Z_M = (-0.040, 0.0364)
 MUG_FLOOR_Z_M = -0.025
+MUG_EDGE_ROUND_M = MUG_WALL_M / 2
+"""The mug's cloud has rounded vertical edges too (flat faces end ~10 mm before them); half the
+8 mm wall is what a swept wall allows. The handle stays sharp."""
 MUG_HANDLE = dict(y0=0.034, y1=0.056, z0=-0.019, z1=0.025, half_width_m=0.005, bar_m=0.006, arm_m=0.007)
 PRISM_BODY_Y_M = (-0.036, 0.036)
 PRISM_BODY_Z_M = (-0.0420, 0.0405)
@@ -222,10 +272,10 @@ def _build(name: str) -> ObjectModel:
         parts = _centred_box(name, RECTANGULAR_EDGE_ROUND_M)
     elif name == "cube_w_opening":
         o = OBJECTS[name].size_m[0] / 2
-        parts = _open_box(o, CUBE_OPENING_WALL_M, -o, o, CUBE_OPENING_FLOOR_Z_M)
+        parts = _open_box(o, CUBE_OPENING_WALL_M, -o, o, CUBE_OPENING_FLOOR_Z_M, CUBE_OPENING_EDGE_ROUND_M)
     elif name == "mug":
         o = OBJECTS[name].size_m[0] / 2
-        parts = _open_box(o, MUG_WALL_M, MUG_Z_M[0], MUG_Z_M[1], MUG_FLOOR_Z_M) + _handle(**MUG_HANDLE)
+        parts = _open_box(o, MUG_WALL_M, MUG_Z_M[0], MUG_Z_M[1], MUG_FLOOR_Z_M, MUG_EDGE_ROUND_M) + _handle(**MUG_HANDLE)
     elif name == "prism_w_handle":
         hx = OBJECTS[name].size_m[0] / 2
         body = _box((-hx, PRISM_BODY_Y_M[0], PRISM_BODY_Z_M[0]), (hx, PRISM_BODY_Y_M[1], PRISM_BODY_Z_M[1]), EDGE_ROUND_M)

@@ -36,7 +36,7 @@ import numpy as np
 from rg_common import hand
 from rg_common.objects import OBJECT_NAMES
 
-from rg_common.object_geometry import MULTI_PART_DENSITY_KG_M3, SINGLE_PART_MASS_KG, ObjectModel, object_model
+from rg_common.object_geometry import SINGLE_PART_MASS_KG, ObjectModel, object_model
 
 MODEL_DIR = Path(__file__).resolve().parent / "model"
 HAND_FILE = "hand.xml"
@@ -124,7 +124,7 @@ def object_assets(om: ObjectModel) -> str:
     return "\n".join(lines)
 
 def object_geoms(om: ObjectModel, indent: str = "      ") -> str:
-    mass_attr = (lambda: f'density="{_fmt(MULTI_PART_DENSITY_KG_M3)}"') if om.multi_part else (lambda: f'mass="{_fmt(SINGLE_PART_MASS_KG)}"')
+    mass_attr = (lambda: f'density="{_fmt(om.part_density_kg_m3())}"') if om.multi_part else (lambda: f'mass="{_fmt(SINGLE_PART_MASS_KG)}"')
     lines = []
     for i, p in enumerate(om.parts):
         pos = " ".join(_fmt(x) for x in p.centre_m)
