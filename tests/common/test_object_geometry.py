@@ -67,6 +67,11 @@ def test_cup_edges_are_rounded():
         probe = np.array([[o - 0.2 * r, -(o - 0.2 * r), 0.0]])  # near a vertical outer edge
         assert not m.inside(probe)[0], name
         assert m.inside(np.array([[o - 0.2 * r, 0.0, 0.0]]))[0], name  # the flat face is still there
+        # the rim is flat from its sharp inner edge to the outer rounding, as the authors' clouds
+        top = m.bounds_m()[1][2]
+        i = o - wall
+        assert m.inside(np.array([[i + 1e-4, 0.0, top - 1e-4], [o - r, 0.0, top - 1e-4]])).all(), name
+        assert not m.inside(np.array([[o - 0.2 * r, 0.0, top - 0.2 * r]]))[0], name  # the outer top edge is round
 
 
 def test_rounded_cube_volume_is_the_swept_box():

@@ -214,18 +214,24 @@ def _box(lo, hi, round_m: float = 0.0) -> Part:
 
 
 def _open_box(outer_half: float, wall_m: float, z_bottom: float, z_top: float, z_floor: float, round_m: float) -> list[Part]:
-    """A square cup with rounded edges: a floor slab under the whole footprint and four walls of
-    full height, each a box swept by a sphere of ``round_m``. The parts overlap (rounded parts
-    that only touched would leave grooves along their seams); the mass counts the union once
-    (``ObjectModel.volume_m3``)."""
-    o, i = outer_half, outer_half - wall_m
-    r = round_m
+    """A square cup with rounded outer edges and a flat rim: a floor slab under the whole
+    footprint, four full-height walls, each a box swept by a sphere of ``round_m``, and four
+    sharp caps that fill the walls' inner rounding at the top, so the rim is flat from its sharp
+    inner edge to the rounding of the outer one (as the authors' clouds show). The parts
+    overlap (rounded parts that only touched would leave grooves along their seams); the mass
+    counts the union once (``ObjectModel.volume_m3``)."""
+    o, i, r = outer_half, outer_half - wall_m, round_m
+    e, cap = o - r, z_top - r
     return [
         _box((-o, -o, z_bottom), (o, o, z_floor), r),
         _box((-o, -o, z_bottom), (-i, o, z_top), r),
         _box((i, -o, z_bottom), (o, o, z_top), r),
         _box((-o, -o, z_bottom), (o, -i, z_top), r),
         _box((-o, i, z_bottom), (o, o, z_top), r),
+        _box((-e, -e, cap), (-i, e, z_top)),
+        _box((i, -e, cap), (e, e, z_top)),
+        _box((-e, -e, cap), (e, -i, z_top)),
+        _box((-e, i, cap), (e, e, z_top)),
     ]
 
 
@@ -246,8 +252,8 @@ CUBE_OPENING_WALL_M = 0.010
 CUBE_OPENING_FLOOR_Z_M = -0.014
 CUBE_OPENING_EDGE_ROUND_M = CUBE_OPENING_WALL_M / 2
 """The authors' open-cube cloud has the cube's rounded edges (its flat faces end 8 mm before an
-edge, as the cube's); a 10 mm wall swept by a sphere allows 5 mm at most, so the cup's edges
-are rounded by half its wall (the rim is then a half cylinder)."""
+edge, as the cube's); a 10 mm wall swept by a sphere allows 5 mm at most, so the cup's outer
+edges are rounded by half its wall; the rim stays flat with a sharp inner edge, as theirs."""
 MUG_WALL_M = 0.008
 MUG_Z_M = (-0.040, 0.0364)
 MUG_FLOOR_Z_M = -0.025

@@ -10,11 +10,15 @@
   <worldbody>
     <body name="object">
       <freejoint name="object_free"/>
-      <geom name="object_g0" class="object" type="mesh" mesh="cube_w_opening_part0" pos="0 0 -0.024" density="378.125357"/>
-      <geom name="object_g1" class="object" type="mesh" mesh="cube_w_opening_part1" pos="-0.029 0 0" density="378.125357"/>
-      <geom name="object_g2" class="object" type="mesh" mesh="cube_w_opening_part2" pos="0.029 0 0" density="378.125357"/>
-      <geom name="object_g3" class="object" type="mesh" mesh="cube_w_opening_part3" pos="0 -0.029 0" density="378.125357"/>
-      <geom name="object_g4" class="object" type="mesh" mesh="cube_w_opening_part4" pos="0 0.029 0" density="378.125357"/>
+      <geom name="object_g0" class="object" type="mesh" mesh="cube_w_opening_part0" pos="0 0 -0.024" density="371.920742"/>
+      <geom name="object_g1" class="object" type="mesh" mesh="cube_w_opening_part1" pos="-0.029 0 0" density="371.920742"/>
+      <geom name="object_g2" class="object" type="mesh" mesh="cube_w_opening_part2" pos="0.029 0 0" density="371.920742"/>
+      <geom name="object_g3" class="object" type="mesh" mesh="cube_w_opening_part3" pos="0 -0.029 0" density="371.920742"/>
+      <geom name="object_g4" class="object" type="mesh" mesh="cube_w_opening_part4" pos="0 0.029 0" density="371.920742"/>
+      <geom name="object_g5" class="object" type="box" size="0.0025 0.029 0.0025" pos="-0.0265 0 0.0315" density="371.920742"/>
+      <geom name="object_g6" class="object" type="box" size="0.0025 0.029 0.0025" pos="0.0265 0 0.0315" density="371.920742"/>
+      <geom name="object_g7" class="object" type="box" size="0.029 0.0025 0.0025" pos="0 -0.0265 0.0315" density="371.920742"/>
+      <geom name="object_g8" class="object" type="box" size="0.029 0.0025 0.0025" pos="0 0.0265 0.0315" density="371.920742"/>
     </body>
   </worldbody>
 </mujoco>

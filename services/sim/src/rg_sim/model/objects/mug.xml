@@ -10,14 +10,18 @@
   <worldbody>
     <body name="object">
       <freejoint name="object_free"/>
-      <geom name="object_g0" class="object" type="mesh" mesh="mug_part0" pos="0 0 -0.0325" density="407.953583"/>
-      <geom name="object_g1" class="object" type="mesh" mesh="mug_part1" pos="-0.03 0 -0.0018" density="407.953583"/>
-      <geom name="object_g2" class="object" type="mesh" mesh="mug_part2" pos="0.03 0 -0.0018" density="407.953583"/>
-      <geom name="object_g3" class="object" type="mesh" mesh="mug_part3" pos="0 -0.03 -0.0018" density="407.953583"/>
-      <geom name="object_g4" class="object" type="mesh" mesh="mug_part4" pos="0 0.03 -0.0018" density="407.953583"/>
-      <geom name="object_g5" class="object" type="box" size="0.005 0.008 0.0035" pos="0 0.042 -0.0155" density="407.953583"/>
-      <geom name="object_g6" class="object" type="box" size="0.005 0.008 0.0035" pos="0 0.042 0.0215" density="407.953583"/>
-      <geom name="object_g7" class="object" type="box" size="0.005 0.003 0.022" pos="0 0.053 0.003" density="407.953583"/>
+      <geom name="object_g0" class="object" type="mesh" mesh="mug_part0" pos="0 0 -0.0325" density="403.017461"/>
+      <geom name="object_g1" class="object" type="mesh" mesh="mug_part1" pos="-0.03 0 -0.0018" density="403.017461"/>
+      <geom name="object_g2" class="object" type="mesh" mesh="mug_part2" pos="0.03 0 -0.0018" density="403.017461"/>
+      <geom name="object_g3" class="object" type="mesh" mesh="mug_part3" pos="0 -0.03 -0.0018" density="403.017461"/>
+      <geom name="object_g4" class="object" type="mesh" mesh="mug_part4" pos="0 0.03 -0.0018" density="403.017461"/>
+      <geom name="object_g5" class="object" type="box" size="0.002 0.03 0.002" pos="-0.028 0 0.0344" density="403.017461"/>
+      <geom name="object_g6" class="object" type="box" size="0.002 0.03 0.002" pos="0.028 0 0.0344" density="403.017461"/>
+      <geom name="object_g7" class="object" type="box" size="0.03 0.002 0.002" pos="0 -0.028 0.0344" density="403.017461"/>
+      <geom name="object_g8" class="object" type="box" size="0.03 0.002 0.002" pos="0 0.028 0.0344" density="403.017461"/>
+      <geom name="object_g9" class="object" type="box" size="0.005 0.008 0.0035" pos="0 0.042 -0.0155" density="403.017461"/>
+      <geom name="object_g10" class="object" type="box" size="0.005 0.008 0.0035" pos="0 0.042 0.0215" density="403.017461"/>
+      <geom name="object_g11" class="object" type="box" size="0.005 0.003 0.022" pos="0 0.053 0.003" density="403.017461"/>
     </body>
   </worldbody>
 </mujoco>
