@@ -64,3 +64,11 @@ def test_command_resumes_and_refuses_other_settings(tmp_path):
     assert ps.main(argv[:-2] + ["--set", "contact_ik=0", "--out", str(out)]) == 2
     summary = json.loads((out / "summary.json").read_text())
     assert summary[0]["object"] == "cube" and summary[0]["episodes"] == 1
+
+
+def test_missing_cases_file_is_an_error_not_a_fresh_draw(tmp_path, capsys):
+    """--cases names a file to reuse; a missing one must not be silently drawn and written."""
+    missing = tmp_path / "nope" / "cases.json"
+    assert ps.main(["--objects", "cube", "--starts", "1", "--cases", str(missing), "--out", str(tmp_path / "out")]) == 2
+    assert "does not exist" in capsys.readouterr().err
+    assert not missing.exists()

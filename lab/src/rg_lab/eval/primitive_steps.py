@@ -36,6 +36,7 @@ from __future__ import annotations
 import argparse
 import json
 import math
+import sys
 import time
 from dataclasses import fields
 from pathlib import Path
@@ -256,6 +257,10 @@ def main(argv: list[str] | None = None) -> int:
                 print(f"rg eval --steps: cannot resume: {spath} has {k}={old.get(k)!r}, this run {v!r}; pass another --out")
                 return 2
     cases_path = Path(args.cases) if args.cases else out / "cases.json"
+    if args.cases and not cases_path.exists():
+        print(f"rg eval --steps: --cases {cases_path} does not exist (without --cases the cases are drawn into OUT/cases.json)",
+              file=sys.stderr)
+        return 2
     cases: dict = json.loads(cases_path.read_text()) if cases_path.exists() else {}
     key = f"{args.seed}/{args.starts}/{args.rot_deg}/{args.trans_mm}"
     for obj in objects:
