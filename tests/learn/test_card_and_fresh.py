@@ -47,6 +47,8 @@ def test_train_all_writes_a_complete_sidecar_and_the_card(trained):
     files = side["dataset"]["files"]
     assert [f["name"] for f in files] == ["cube-00000.parquet", "cube-00001.parquet"]
     assert sum(f["rows"] for f in files) == side["data"]["rows"] == 240
+    # the shards' recorded shapes (the fixture's shards are written without a digest)
+    assert side["data"]["object_geometries"] == {"cube": ["unrecorded"]}
     assert all(f["sha256"] == train_all.file_sha256(trained["data"] / f["name"]) for f in files)
     assert side["settings"]["max_time_s"] == 20 and side["settings"]["model"]["n_points"] == 16
     text = (models / card.CARD_NAME).read_text()
@@ -266,3 +268,21 @@ def test_card_flags_models_trained_on_another_controllers_labels():
     lines = stale_lines({"cube": {"data": {"controller_versions": ["rg-controller 0.1.0 aim-and-roll {}"]}},
                          "mug": {"data": {"controller_versions": [now]}}})
     assert lines and lines[0].startswith("**Stale: cube.**")
+
+
+def test_card_flags_models_whose_objects_changed_shape_since_labelling():
+    from rg_common.object_geometry import geometry_digest
+    from rg_lab.train.card import geometry_stale, geometry_stale_lines
+
+    cube, mug = geometry_digest("cube"), geometry_digest("mug")
+    # recorded digests equal to the installed shapes: current
+    assert geometry_stale({"data": {"object_geometries": {"cube": [cube], "mug": [mug]}}}) == []
+    # a recorded digest that differs: stale, whatever the object
+    assert geometry_stale({"data": {"object_geometries": {"cube": ["0123456789ab"], "mug": [mug]}}}) == ["cube"]
+    # none recorded (older shards): stale only for the objects whose model changed before the digests
+    assert geometry_stale({"data": {"object_geometries": {"cube": ["unrecorded"], "mug": ["unrecorded"]}}}) == ["mug"]
+    assert geometry_stale({"objects": ["cube", "cube_w_opening", "rectangular"]}) == ["cube_w_opening"]
+    lines = geometry_stale_lines({"unified": {"objects": ["cube", "mug"]}, "cube": {"objects": ["cube"]}})
+    assert lines and lines[0].startswith("**Object shapes changed since labelling: unified (mug).**")
+    # a different shape gives a different digest
+    assert len({geometry_digest(n) for n in ("cube", "cube_w_opening", "mug", "rectangular")}) == 4

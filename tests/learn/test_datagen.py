@@ -75,6 +75,9 @@ def test_shards_labels_and_rebalancing(tmp_path):
     m = ds.metas[0]
     assert m.controller_version == "fake 1" and m.physics == PHYSICS and m.generator_seed == 5
     assert m.extra["grasp_failures"] >= 1 and m.sampling["pairs"] == 40
+    from rg_common.object_geometry import geometry_digest
+
+    assert m.extra["object_geometry"] == geometry_digest(m.object)  # the shape the labels describe
     # rows and their rebalanced copies stay on one side of the split
     tr, va = split_by_group(t.group_keys(), 0.2, 0)
     assert not set(t.group_keys()[tr]) & set(t.group_keys()[va])

@@ -120,8 +120,17 @@ def test_shipped_model_reproduces_its_validation_metrics(name):
         sel = objects == o
         probs[sel] = scorer.score(o, table.start[val][sel], table.goal[val][sel])
     got = evaluate(labels, probs, objects)
-    for key in ("auc", "accuracy", "accuracy@0.75"):
-        assert got[key] == pytest.approx(want[key], abs=TOLERANCE), f"{name}: validation {key}"
+    # objects whose shape changed since their labels were simulated get other clouds from the
+    # planner now: their scores cannot reproduce; the card must say so instead
+    from rg_lab.train.card import geometry_stale
+
+    reshaped = set(geometry_stale(side))
+    if reshaped:
+        assert f"{name} ({', '.join(sorted(reshaped))})" in (MODELS_DIR / CARD_NAME).read_text(), (
+            f"{name}: the card does not flag the changed shapes of {sorted(reshaped)}")
+    else:
+        for key in ("auc", "accuracy", "accuracy@0.75"):
+            assert got[key] == pytest.approx(want[key], abs=TOLERANCE), f"{name}: validation {key}"
     for o, m in (want.get("per_object") or {}).items():
-        if m.get("auc") is not None:
+        if m.get("auc") is not None and o not in reshaped:
             assert got["per_object"][o]["auc"] == pytest.approx(m["auc"], abs=TOLERANCE), f"{name}: {o} validation AUC"

@@ -291,6 +291,21 @@ def _build(name: str) -> ObjectModel:
     return ObjectModel(name, tuple(parts))
 
 
+GEOMETRY_REVISED_UNRECORDED = frozenset({"cube_w_opening", "mug"})
+"""Objects whose model changed before data recorded ``geometry_digest`` (2026-12-17: the cups
+got rounded edges and a flat rim; they were sharp boxes). Labels without a recorded digest were
+simulated with the old shapes of these objects; the others' shapes have not changed."""
+
+
+def geometry_digest(name: str) -> str:
+    """Short SHA-256 of an object's parts (centres, half extents, rounding): labels simulated
+    with another digest describe another object shape."""
+    import hashlib
+
+    parts = [(p.centre_m, p.half_m, p.round_m) for p in object_model(name).parts]
+    return hashlib.sha256(repr(parts).encode()).hexdigest()[:12]
+
+
 @cache
 def object_model(name: str) -> ObjectModel:
     """The geometry of a known object (raises KeyError for unknown names)."""

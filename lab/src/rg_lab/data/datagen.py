@@ -162,6 +162,15 @@ def sim_runner(object_name: str, starts: np.ndarray, goals: np.ndarray, seeds: n
     return out
 
 
+def _geometry_digest(name: str) -> str:
+    try:
+        from rg_common.object_geometry import geometry_digest
+
+        return geometry_digest(name)
+    except KeyError:  # an object the geometry module does not know (a fake runner's)
+        return "unknown"
+
+
 def controller_version() -> str:
     try:
         from importlib.metadata import version
@@ -258,7 +267,7 @@ def _write(out: Path, cfg: DatagenConfig, shard_index: int, source: str, starts:
                   "rebalance_pos_noise_m": cfg.pos_noise_m, "rebalance_rot_noise_rad": cfg.rot_noise_rad,
                   "episode_steps": cfg.steps},
         extra={"grasp_failures": reasons.count("grasp_failed"), "unhealthy": reasons.count("unhealthy"),
-               "wall_s": round(wall_s, 2)},
+               "wall_s": round(wall_s, 2), "object_geometry": _geometry_digest(cfg.object_name)},
     )
     return write_shard(out, table, meta)
 

@@ -365,6 +365,40 @@ def stale_lines(sides: dict[str, dict]) -> list[str]:
             "(`rg lab train-all`).", ""]
 
 
+def geometry_stale(side: dict | None) -> list[str]:
+    """Training objects of a model whose labels were simulated with another object shape than
+    the installed one: a recorded digest that differs, or none recorded for an object whose model
+    changed before digests were recorded (``GEOMETRY_REVISED_UNRECORDED``)."""
+    from rg_common.object_geometry import GEOMETRY_REVISED_UNRECORDED, geometry_digest
+
+    side = side or {}
+    recorded = (side.get("data") or {}).get("object_geometries")
+    if recorded is None:  # sidecars from before the digests: every object unrecorded
+        recorded = {o: ["unrecorded"] for o in side.get("objects") or []}
+    out = []
+    for obj, digests in sorted(recorded.items()):
+        try:
+            now = geometry_digest(obj)
+        except KeyError:
+            continue
+        if any(d != now and (d != "unrecorded" or obj in GEOMETRY_REVISED_UNRECORDED) for d in digests):
+            out.append(obj)
+    return out
+
+
+def geometry_stale_lines(sides: dict[str, dict]) -> list[str]:
+    stale = {n: geometry_stale(d) for n, d in sides.items()}
+    stale = {n: objs for n, objs in stale.items() if objs}
+    if not stale:
+        return []
+    which = "; ".join(f"{n} ({', '.join(objs)})" for n, objs in stale.items())
+    return [f"**Object shapes changed since labelling: {which}.** Those objects' training pairs were simulated with "
+            "another model of the object than the installed one (2026-12-17: the open cube and the mug got the rounded "
+            "edges and flat rim of the authors' clouds, they were sharp boxes; `docs/manipulation.md` round 6). The "
+            "labels describe the old shapes until those objects' data are regenerated (`rg lab datagen`) and the "
+            "models retrained (`rg lab train-all`).", ""]
+
+
 def render_card(folder: str | Path) -> str:
     folder = Path(folder)
     names = model_names(folder)
@@ -390,6 +424,7 @@ def render_card(folder: str | Path) -> str:
                   f"--out {folder.name}`.", ""]
         return "\n".join(lines)
     lines += stale_lines(sides)
+    lines += geometry_stale_lines(sides)
     table, targets = _summary(names, sides, folder)
     lines += ["## Summary", ""] + table + [""]
     if targets:

@@ -116,9 +116,15 @@ def _data_summary(ds: Dataset, table: PairTable, train_rows: np.ndarray, val_row
         "by_object": counts(table.object),
         "by_source": counts(table.source),
         "controller_versions": sorted({m.controller_version for m in ds.metas}),
+        "object_geometries": {o: sorted({str(m.extra.get("object_geometry", UNRECORDED)) for m in ds.metas if m.object == o})
+                              for o in sorted({m.object for m in ds.metas})},
         "physics": sorted({json.dumps(m.physics, sort_keys=True) for m in ds.metas}),
         "generator_seeds": sorted({int(m.generator_seed) for m in ds.metas}),
     }
+
+
+UNRECORDED = "unrecorded"
+"""``object_geometries`` entry of shards made before datagen recorded the object's geometry digest."""
 
 
 def default_device() -> str:
