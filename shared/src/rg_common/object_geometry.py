@@ -82,21 +82,44 @@ def _inside_swept_box(part: Part, pts: np.ndarray) -> np.ndarray:
     return np.einsum("ij,ij->i", excess, excess) <= part.round_m ** 2
 
 
+def _boxes_overlap(a: Part, b: Part) -> bool:
+    """True when the two parts' bounding boxes share volume (touching faces do not)."""
+    ca, cb = np.asarray(a.centre_m), np.asarray(b.centre_m)
+    return bool(np.all(np.abs(ca - cb) < np.asarray(a.half_m) + np.asarray(b.half_m) - 1e-12))
+
+
 @cache
 def _union_fraction(parts: tuple[Part, ...]) -> float:
-    if len(parts) < 2:
-        return 1.0
+    pairs = [(a, b) for k, a in enumerate(parts) for b in parts[k + 1:] if _boxes_overlap(a, b)]
+    if not pairs:
+        return 1.0  # no two parts share volume: the sum is the union
+    # one grid of cells over the object; a cell outside every pairwise bounding-box overlap lies
+    # in at most one part, so the union is the sum of the parts' counts (each over its own box)
+    # less the surplus multiplicity of the cells inside the overlaps
+    h = VOLUME_GRID_M
     lo = np.min([np.asarray(p.centre_m) - p.half_m for p in parts], axis=0)
     hi = np.max([np.asarray(p.centre_m) + p.half_m for p in parts], axis=0)
-    axes = [np.arange(a + VOLUME_GRID_M / 2, b, VOLUME_GRID_M) for a, b in zip(lo, hi)]
-    union = total = 0
-    for x in axes[0]:  # one slab of cells at a time keeps the memory small
-        yy, zz = np.meshgrid(axes[1], axes[2], indexing="ij")
-        pts = np.column_stack([np.full(yy.size, x), yy.ravel(), zz.ravel()])
-        inside = np.stack([_inside_swept_box(p, pts) for p in parts])
-        union += int(inside.any(axis=0).sum())
-        total += int(inside.sum())
-    return union / total
+    n = np.ceil((hi - lo) / h - 0.5).astype(int)  # cell centres below hi, as np.arange(lo + h / 2, hi, h)
+
+    def cells(box_lo, box_hi) -> tuple[slice, ...]:
+        k0 = np.clip(np.ceil((box_lo - lo) / h - 0.5), 0, n).astype(int)
+        k1 = np.clip(np.floor((box_hi - lo) / h - 0.5) + 1, 0, n).astype(int)
+        return tuple(slice(a, b) for a, b in zip(k0, k1))
+
+    def centres(sl: tuple[slice, ...]) -> np.ndarray:
+        g = [lo[d] + h / 2 + h * np.arange(sl[d].start, sl[d].stop) for d in range(3)]
+        return np.stack(np.meshgrid(*g, indexing="ij"), axis=-1).reshape(-1, 3)
+
+    bounds = [(np.asarray(p.centre_m) - p.half_m, np.asarray(p.centre_m) + p.half_m) for p in parts]
+    total = sum(int(_inside_swept_box(p, centres(cells(*b))).sum()) for p, b in zip(parts, bounds))
+    shared = np.zeros(n, dtype=bool)
+    for a, b in pairs:
+        (alo, ahi), (blo, bhi) = bounds[parts.index(a)], bounds[parts.index(b)]
+        shared[cells(np.maximum(alo, blo), np.minimum(ahi, bhi))] = True
+    pts = lo + h / 2 + h * np.argwhere(shared)
+    multiplicity = np.sum([_inside_swept_box(p, pts) for p in parts], axis=0)
+    surplus = int(np.maximum(multiplicity - 1, 0).sum())
+    return (total - surplus) / total
 
 
 def _rounded_box_vertices(half: tuple[float, float, float], r: float) -> np.ndarray:
