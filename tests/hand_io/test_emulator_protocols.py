@@ -126,7 +126,15 @@ def test_hardware_error_alert_and_reboot(emu, bus):
     assert value == hw.HwError.OVERLOAD and hw.hw_error_names(value) == ["overload"]
     assert _retry(ph.write1ByteTxRx, port, 3, Reg.TORQUE_ENABLE, 1)[1] == 0x81  # alert + result fail until reboot
     assert _retry(ph.reboot, port, 3)[0] == sdk.COMM_SUCCESS
-    value, res, err = _retry(ph.read1ByteTxRx, port, 3, Reg.HARDWARE_ERROR_STATUS)
+    # as a client of a real servo would, poll after the reboot (once, on a loaded CI machine, the
+    # first read after it returned 81: a reply out of step with its request); a reboot that does
+    # not clear the error still fails: the register keeps reading 0x20
+    deadline = time.monotonic() + 1.0
+    while True:
+        value, res, err = _retry(ph.read1ByteTxRx, port, 3, Reg.HARDWARE_ERROR_STATUS)
+        if (res == sdk.COMM_SUCCESS and value == 0 and not err & 0x80) or time.monotonic() > deadline:
+            break
+        time.sleep(0.02)
     assert res == sdk.COMM_SUCCESS and value == 0 and not err & 0x80
 
 
