@@ -21,8 +21,11 @@ from rg_hand_io.devices import DynamixelBus, TeensyBoard
 from rg_sim.emulator.dxl_protocol import PacketParser, instruction_packet, status_packet
 from rg_sim.emulator.hand import EmulatedHand
 
-LATENCY_MS = 4
-"""Generous SDK timeouts: the emulator shares this process (and a busy machine) with the client."""
+LATENCY_MS = 16
+"""Generous SDK timeouts (the SDK waits latency + 2 ms + the bytes' time for a reply): the emulator
+shares this process, and a loaded machine, with the client. At 4 ms replies came late often enough
+on CI that the next request read the previous one's answer (a torque write's 0 for an EEPROM
+write's access error)."""
 
 
 @pytest.fixture(scope="module")

@@ -23,6 +23,10 @@ from .core import ServoReading
 log = logging.getLogger("rg.hand_io")
 
 PING_TRIES = 3
+HELLO_TIMEOUT_MS = 100.0
+"""The handshake waits longer than a control-loop request (the config's ``reply_timeout_ms``, 5 ms):
+it happens once per (re)connect, when a board may still be starting (and, in the tests, while
+an emulator shares a loaded machine: three 5 ms tries once went unanswered in CI)."""
 SERIAL_READ_BLOCK_S = 0.0005
 REBOOT_WAIT_S = 0.5
 
@@ -307,12 +311,13 @@ class TeensyBoard:
         self.seq = (self.seq + 1) % tp.SEQ_MODULUS
         return self.seq
 
-    def _request(self, msg: tp.Message, want: type) -> object | None:
-        """Send one frame, wait for the answer to it (``want``, acking our seq)."""
+    def _request(self, msg: tp.Message, want: type, timeout_ms: float | None = None) -> object | None:
+        """Send one frame, wait for the answer to it (``want``, acking our seq) for
+        ``timeout_ms`` (default: the config's reply timeout)."""
         assert self.ser is not None
         seq = self._next_seq()
         self.ser.write(tp.encode(msg, seq))
-        deadline = time.monotonic() + self.t.reply_timeout_ms * 1e-3
+        deadline = time.monotonic() + (self.t.reply_timeout_ms if timeout_ms is None else timeout_ms) * 1e-3
         while True:
             left = deadline - time.monotonic()
             if left <= 0:
@@ -350,7 +355,8 @@ class TeensyBoard:
 
     def hello(self) -> tp.HelloAck:
         for _ in range(PING_TRIES):
-            ack = self._request(tp.Hello(tp.PROTOCOL_VERSION, self.t.watchdog_ms), tp.HelloAck)
+            ack = self._request(tp.Hello(tp.PROTOCOL_VERSION, self.t.watchdog_ms), tp.HelloAck,
+                                max(self.t.reply_timeout_ms, HELLO_TIMEOUT_MS))
             if ack is not None:
                 break
         else:
