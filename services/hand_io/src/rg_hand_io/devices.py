@@ -23,8 +23,8 @@ from .core import ServoReading
 log = logging.getLogger("rg.hand_io")
 
 PING_TRIES = 3
-HELLO_TIMEOUT_MS = 100.0
-"""The handshake waits longer than a control-loop request (the config's ``reply_timeout_ms``, 5 ms):
+HANDSHAKE_TIMEOUT_MS = 100.0
+"""The connect handshake (HELLO, then the gains) waits longer than a control-loop request (the config's ``reply_timeout_ms``, 5 ms):
 it happens once per (re)connect, when a board may still be starting (and, in the tests, while
 an emulator shares a loaded machine: three 5 ms tries once went unanswered in CI)."""
 SERIAL_READ_BLOCK_S = 0.0005
@@ -353,10 +353,13 @@ class TeensyBoard:
         self.ser.reset_input_buffer()
         return self.hello()
 
+    @property
+    def _handshake_ms(self) -> float:
+        return max(self.t.reply_timeout_ms, HANDSHAKE_TIMEOUT_MS)
+
     def hello(self) -> tp.HelloAck:
         for _ in range(PING_TRIES):
-            ack = self._request(tp.Hello(tp.PROTOCOL_VERSION, self.t.watchdog_ms), tp.HelloAck,
-                                max(self.t.reply_timeout_ms, HELLO_TIMEOUT_MS))
+            ack = self._request(tp.Hello(tp.PROTOCOL_VERSION, self.t.watchdog_ms), tp.HelloAck, self._handshake_ms)
             if ack is not None:
                 break
         else:
@@ -367,7 +370,7 @@ class TeensyBoard:
         kinds = ["pivot" if n.endswith("pivot") else "roller" for n in tp.CHANNEL_NAMES]
         gains = tp.Gains(tuple(self.t.kp[k] for k in kinds), tuple(self.t.kd[k] for k in kinds),
                          tuple(self.t.effort_limit[k] for k in kinds))
-        if self._request(gains, tp.State) is None:
+        if not any(self._request(gains, tp.State, self._handshake_ms) is not None for _ in range(PING_TRIES)):
             raise DeviceError("the Teensy did not acknowledge the gains")
         return ack
 
