@@ -230,6 +230,10 @@ def test_a_pose_from_a_session_without_the_stack_key_is_ignored(stack):
     assert pose_errors(rep.final, _truth(st))[0] < 0.003
 
 
+KILL_DRAIN_S = 0.3
+"""Joint commands may still land this long after a service is killed (already computed or in flight)."""
+
+
 @pytest.mark.parametrize("victim", ["sim", "controller", "planner"])
 def test_sigkill_of_one_service_during_a_manipulation(stack, victim):
     st = stack
@@ -248,18 +252,22 @@ def test_sigkill_of_one_service_during_a_manipulation(stack, victim):
     else:
         _wait_commands(st, t0)
     t_kill = st.kill(victim)
-    if victim != "controller":
-        t.join(40)
-    # no joint command after the kill (one already on the wire may land within a few ms)
-    late = [tc for tc, _ in st.commands if tc > t_kill + 0.03]
-    if victim == "planner":
-        # the manipulation was still waiting for its plan: it must end without moving
-        assert box and (isinstance(box[0], ServiceError) or not box[0].success), box
-    assert not late, f"{len(late)} joint commands after {victim} was killed"
-    others = {n: r for n, r in st.running().items() if n != victim}
-    assert all(others.values()), others
-    assert wait_for(lambda: keys.alive(victim) not in st.live.present, 5.0)
-    st.start(victim)
+    try:
+        if victim != "controller":
+            t.join(40)
+        # no joint command after the kill: the ones already computed or on the wire land within
+        # KILL_DRAIN_S (on a loaded 2-core CI machine a few landed 30-60 ms late); a controller
+        # that went on commanding without the sim's state would send ~100 per second
+        late = [tc for tc, _ in st.commands if tc > t_kill + KILL_DRAIN_S]
+        if victim == "planner":
+            # the manipulation was still waiting for its plan: it must end without moving
+            assert box and (isinstance(box[0], ServiceError) or not box[0].success), box
+        assert not late, f"{len(late)} joint commands after {victim} was killed"
+        others = {n: r for n, r in st.running().items() if n != victim}
+        assert all(others.values()), others
+        assert wait_for(lambda: keys.alive(victim) not in st.live.present, 5.0)
+    finally:
+        st.start(victim)  # a failed check must not leave the module's stack without the victim
     assert wait_for(lambda: _alive(st), 60.0), st.running()
     t.join(40)
     _reset(st)
