@@ -90,7 +90,7 @@ def _boxes_overlap(a: Part, b: Part) -> bool:
 
 @cache
 def _union_fraction(parts: tuple[Part, ...]) -> float:
-    pairs = [(a, b) for k, a in enumerate(parts) for b in parts[k + 1:] if _boxes_overlap(a, b)]
+    pairs = [(j, k) for j in range(len(parts)) for k in range(j + 1, len(parts)) if _boxes_overlap(parts[j], parts[k])]
     if not pairs:
         return 1.0  # no two parts share volume: the sum is the union
     # one grid of cells over the object; a cell outside every pairwise bounding-box overlap lies
@@ -113,8 +113,8 @@ def _union_fraction(parts: tuple[Part, ...]) -> float:
     bounds = [(np.asarray(p.centre_m) - p.half_m, np.asarray(p.centre_m) + p.half_m) for p in parts]
     total = sum(int(_inside_swept_box(p, centres(cells(*b))).sum()) for p, b in zip(parts, bounds))
     shared = np.zeros(n, dtype=bool)
-    for a, b in pairs:
-        (alo, ahi), (blo, bhi) = bounds[parts.index(a)], bounds[parts.index(b)]
+    for j, k in pairs:
+        (alo, ahi), (blo, bhi) = bounds[j], bounds[k]
         shared[cells(np.maximum(alo, blo), np.minimum(ahi, bhi))] = True
     pts = lo + h / 2 + h * np.argwhere(shared)
     multiplicity = np.sum([_inside_swept_box(p, pts) for p in parts], axis=0)
@@ -274,14 +274,14 @@ RECTANGULAR_EDGE_ROUND_M = 0.006
 CUBE_OPENING_WALL_M = 0.010
 CUBE_OPENING_FLOOR_Z_M = -0.014
 CUBE_OPENING_EDGE_ROUND_M = CUBE_OPENING_WALL_M / 2
-"""The authors' open-cube cloud has the cube's rounded edges (its flat faces end 8 mm before an
-edge, as the cube's); a 10 mm wall swept by a sphere allows 5 mm at most, so the cup's outer
-edges are rounded by half its wall; the rim stays flat with a sharp inner edge, as theirs."""
+"""The authors' open-cube cloud has the cube's rounded edges (its vertical edge points lie on a
+10 mm arc, as their cube's); a 10 mm wall swept by a sphere allows 5 mm at most, so the cup's
+outer edges are rounded by half its wall; the rim stays flat with a sharp inner edge, as theirs."""
 MUG_WALL_M = 0.008
 MUG_Z_M = (-0.040, 0.0364)
 MUG_FLOOR_Z_M = -0.025
 MUG_EDGE_ROUND_M = MUG_WALL_M / 2
-"""The mug's cloud has rounded vertical edges too (flat faces end ~10 mm before them); half the
+"""The mug's cloud has rounded vertical edges too (they fit a radius of 12 mm or more); half the
 8 mm wall is what a swept wall allows. The handle stays sharp."""
 MUG_HANDLE = dict(y0=0.034, y1=0.056, z0=-0.019, z1=0.025, half_width_m=0.005, bar_m=0.006, arm_m=0.007)
 PRISM_BODY_Y_M = (-0.036, 0.036)
@@ -314,6 +314,8 @@ def _build(name: str) -> ObjectModel:
     return ObjectModel(name, tuple(parts))
 
 
+GEOMETRY_UNRECORDED = "unrecorded"
+"""The geometry entry of labels made before datagen recorded ``geometry_digest``."""
 GEOMETRY_REVISED_UNRECORDED = frozenset({"cube_w_opening", "mug"})
 """Objects whose model changed before data recorded ``geometry_digest`` (2026-12-17: the cups
 got rounded edges and a flat rim; they were sharp boxes). Labels without a recorded digest were

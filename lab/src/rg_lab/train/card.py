@@ -369,19 +369,19 @@ def geometry_stale(side: dict | None) -> list[str]:
     """Training objects of a model whose labels were simulated with another object shape than
     the installed one: a recorded digest that differs, or none recorded for an object whose model
     changed before digests were recorded (``GEOMETRY_REVISED_UNRECORDED``)."""
-    from rg_common.object_geometry import GEOMETRY_REVISED_UNRECORDED, geometry_digest
+    from rg_common.object_geometry import GEOMETRY_REVISED_UNRECORDED, GEOMETRY_UNRECORDED, geometry_digest
 
     side = side or {}
     recorded = (side.get("data") or {}).get("object_geometries")
     if recorded is None:  # sidecars from before the digests: every object unrecorded
-        recorded = {o: ["unrecorded"] for o in side.get("objects") or []}
+        recorded = {o: [GEOMETRY_UNRECORDED] for o in side.get("objects") or []}
     out = []
     for obj, digests in sorted(recorded.items()):
         try:
             now = geometry_digest(obj)
         except KeyError:
             continue
-        if any(d != now and (d != "unrecorded" or obj in GEOMETRY_REVISED_UNRECORDED) for d in digests):
+        if any(d != now and (d != GEOMETRY_UNRECORDED or obj in GEOMETRY_REVISED_UNRECORDED) for d in digests):
             out.append(obj)
     return out
 

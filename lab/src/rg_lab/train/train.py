@@ -53,6 +53,7 @@ import numpy as np
 import torch
 from torch import nn
 
+from rg_common.object_geometry import GEOMETRY_UNRECORDED
 from rg_lab.data.dataset import SOURCE_SAMPLED, Dataset, PairTable, code_version, read_dataset
 from rg_lab.data.symmetry import TRAINING_EXCLUDED
 from rg_planner.learn import prior
@@ -116,15 +117,11 @@ def _data_summary(ds: Dataset, table: PairTable, train_rows: np.ndarray, val_row
         "by_object": counts(table.object),
         "by_source": counts(table.source),
         "controller_versions": sorted({m.controller_version for m in ds.metas}),
-        "object_geometries": {o: sorted({str(m.extra.get("object_geometry", UNRECORDED)) for m in ds.metas if m.object == o})
+        "object_geometries": {o: sorted({str(m.extra.get("object_geometry", GEOMETRY_UNRECORDED)) for m in ds.metas if m.object == o})
                               for o in sorted({m.object for m in ds.metas})},
         "physics": sorted({json.dumps(m.physics, sort_keys=True) for m in ds.metas}),
         "generator_seeds": sorted({int(m.generator_seed) for m in ds.metas}),
     }
-
-
-UNRECORDED = "unrecorded"
-"""``object_geometries`` entry of shards made before datagen recorded the object's geometry digest."""
 
 
 def default_device() -> str:
