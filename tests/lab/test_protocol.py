@@ -141,3 +141,23 @@ def test_randomised_repeats_differ_and_a_run_cut_short_goes_on_until_no_progress
     done = trial(0, NOMINAL, 600)
     assert done["termination"] == "reached" and done["approach_steps"] == 0
     assert done["final_pos_error_m"] == done["pos_error_m"]
+    # the cube held at the centre keeps its rollers in contact through an 11 deg turn (a counter
+    # that read contact as loss would give shares near 1)
+    assert len(done["contact_lost_share"]) == 4 and len(done["contact_lost_share_early"]) == 4
+    assert max(done["contact_lost_share_early"]) < 0.3 and max(done["contact_lost_share"]) < 0.3, done
+
+
+def test_contact_loss_count_is_the_share_of_steps_below_the_threshold():
+    from rg_controller.policy import CONTACT_FORCE_MIN_N
+    from rg_lab.eval.protocol import ContactLossCount
+
+    c = ContactLossCount(early_steps=2)
+    low = CONTACT_FORCE_MIN_N / 2
+    for f in ([1.0, low, 1.0, 1.0], [1.0, low, low, 1.0], [float("nan"), 1.0, low, CONTACT_FORCE_MIN_N]):
+        c.add(f)
+    assert c.share() == [0.0, round(2 / 3, 4), round(2 / 3, 4), 0.0]  # NaN: not a loss, as the controller reads it
+    assert c.share_early() == [0.0, 1.0, 0.5, 0.0]
+    with pytest.raises(ValueError, match="shape"):
+        c.add([1.0, 1.0])
+    assert c.steps == 3  # the bad reading changed nothing
+    assert ContactLossCount().share() == [0.0] * 4

@@ -8,6 +8,9 @@ Start and goal positions are uniform in the workspace box, orientations uniform 
 ``rg eval`` (``rg_lab.eval.protocol``: randomised physics, tracked pose with noise and latency,
 final errors after the final approach). Writes ``baseline.jsonl`` (one line per episode,
 resumable), ``baseline.json`` (summary), ``baseline.md`` and ``settings.json`` into ``--out``.
+Every row also counts how often each roller read out of contact during the controller's run
+(``contact_lost_share``, and ``contact_lost_share_early`` over its first 100 control steps);
+``baseline.md`` gives the early share by outcome (successes, failures, drops).
 """
 
 from __future__ import annotations
@@ -83,7 +86,24 @@ def markdown(summary: dict[str, dict], settings: dict, rows: list[dict]) -> str:
     if be:
         lines += ["", f"All objects but the cube together: {100 * np.mean([r['success'] for r in be]):.0f} % of {len(be)} episodes "
                       f"({sum(r['success'] for r in be)} successes)."]
+    lines += contact_lines(rows)
     return "\n".join(lines) + "\n"
+
+
+def contact_lines(rows: list[dict]) -> list[str]:
+    """Mean early contact-loss share (first 100 control steps, mean over the four rollers) by
+    outcome: how often the rollers read out of contact while the run was still young."""
+    from rg_controller.policy import CONTACT_FORCE_MIN_N
+
+    rs = [r for r in rows if r["grasp_ok"] and "contact_lost_share_early" in r]
+    if not rs:
+        return []
+    groups = {"successes": [r for r in rs if r["success"]], "failures": [r for r in rs if not r["success"]],
+              "drops": [r for r in rs if r["termination"] == "dropped"]}
+    cells = [f"{name} {np.mean([np.mean(r['contact_lost_share_early']) for r in g]):.2f} ({len(g)})"
+             for name, g in groups.items() if g]
+    return ["", f"Rollers out of contact in the first 100 control steps (sampled normal force < {CONTACT_FORCE_MIN_N} N; mean share over "
+                "the four rollers; trials in brackets): " + ", ".join(cells) + "."]
 
 
 def main(argv: list[str] | None = None) -> int:

@@ -73,6 +73,7 @@ def run_trial(job: dict) -> dict:
                 "waypoints": len(run.run.waypoints), "planned_waypoints": len(wps), "success": bool(e_p < 0.005 and e_q < 0.05),
                 "final_pos_error_m": fe_p, "final_orientation_error": fe_q, "approach_steps": policy.approach_steps,
                 "approach_termination": policy.approach_termination,
+                "contact_lost_share": policy.contacts.share(), "contact_lost_share_early": policy.contacts.share_early(),
                 "final": final.to_dict()})
     if job.get("keep_trajectory"):
         row["trajectory"] = {"pos_m": traj.object_pos_m[::2].tolist(), "quat_wxyz": traj.object_quat_wxyz[::2].tolist(),

@@ -27,7 +27,7 @@ from __future__ import annotations
 
 import math
 from collections import deque
-from dataclasses import asdict, dataclass, replace
+from dataclasses import asdict, dataclass, field, replace
 
 import numpy as np
 
@@ -190,6 +190,39 @@ class FinalApproach:
         return replace(base, max_steps=self.cap_steps)
 
 
+@dataclass
+class ContactLossCount:
+    """How often each roller read out of contact (sampled normal force below
+    ``rg_controller.policy.CONTACT_FORCE_MIN_N``, what the controller's loss flags use) in the
+    controller's own run, over the whole run and over its first ``early_steps`` control steps.
+    In the condition-3 tuning trials the early share separates the outcomes (seed 1, mean over
+    the four rollers: open cube and mug 0.13 in successes, 0.27 in failures, 0.37 in drops;
+    docs/manipulation.md round 7)."""
+
+    early_steps: int = 100
+    steps: int = 0
+    lost: np.ndarray = field(default_factory=lambda: np.zeros(len(hand.FINGERS)))
+    lost_early: np.ndarray = field(default_factory=lambda: np.zeros(len(hand.FINGERS)))
+
+    def add(self, forces_n) -> None:
+        from rg_controller.policy import CONTACT_FORCE_MIN_N
+
+        f = np.asarray(forces_n, dtype=float)
+        if f.shape != self.lost.shape:
+            raise ValueError(f"roller forces must have shape {self.lost.shape}, got {f.shape}")
+        out = f < CONTACT_FORCE_MIN_N  # as rg_controller.policy.contact_lost_flags reads them
+        self.lost += out
+        if self.steps < self.early_steps:
+            self.lost_early += out
+        self.steps += 1
+
+    def share(self) -> list[float]:
+        return (self.lost / max(1, self.steps)).round(4).tolist()
+
+    def share_early(self) -> list[float]:
+        return (self.lost_early / max(1, min(self.steps, self.early_steps))).round(4).tolist()
+
+
 class FinalErrorPolicy:
     """Batch policy: ``run`` (the controller's own execution, e.g. a ``WaypointPolicy``) fed the
     tracked pose; when it ends, the true errors to ``goal`` are kept as the trial's outcome (its
@@ -205,12 +238,15 @@ class FinalErrorPolicy:
         self.approach_steps = 0
         self.approach_termination: str | None = None
         self._second = None
+        self.contacts = ContactLossCount()
+        """Roller contact losses during the controller's run (not the final approach)."""
 
     def __call__(self, obs):
         seen = self.tracked(obs) if self.tracked is not None else obs
         if self.outcome_errors is None:
             target = self.run(seen)
             if target is not None:
+                self.contacts.add(obs.roller_forces_n)
                 return target
             truth = Pose(tuple(obs.object_pos_m), tuple(obs.object_quat_wxyz))
             self.outcome_errors = pose_errors(self.goal, truth)
