@@ -45,7 +45,9 @@ def test_overload_reboot_and_teensy_unplug(tmp_path):
             assert wait_for(lambda: len(states.items) > 100 and alive.present, 40.0)
             st = _faults(s, FaultRequest(overload=("B_base",)))
             assert st.hw_error[1] == 0x20
-            assert wait_for(lambda: any("B_base: hardware error ['overload']: rebooting" in m.text for m in states.logs), 10.0)
+            # hand_io acts when two of its polls (every 25 cycles) agree; on a loaded 2-core machine the
+            # emulator answers late and polls are dropped (a CI run missed 10 s)
+            assert wait_for(lambda: any("B_base: hardware error ['overload']: rebooting" in m.text for m in states.logs), 30.0)
             assert wait_for(lambda: status(s).hw_error[1] == 0, 5.0)
             n = len(states.items)
             assert wait_for(lambda: len(states.items) > n + 50, 5.0)  # publishing again
