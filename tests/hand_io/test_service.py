@@ -119,7 +119,14 @@ def test_state_commands_estop_and_sigkill(tmp_path):
                 command(pub, goal2)
                 time.sleep(0.01)
             assert abs(states.last().target[i] - held[i]) < 0.05
-            assert wait_for(lambda: any("refused" in m.text for m in states.logs), 2.0)
+            # refusals are logged at most every 2 s; on a loaded machine the loop may apply the stop
+            # after the burst above, so keep commanding until the refusal is heard
+            def refused_logged():
+                command(pub, goal2)
+                return any("refused" in m.text for m in states.logs)
+
+            assert wait_for(refused_logged, 10.0)
+            assert abs(states.last().target[i] - held[i]) < 0.05
             stop_pub.put(codec.encode(StopCommand(time.time(), "resume")), encoding=codec.MSGPACK_ENCODING)
             time.sleep(0.1)
             for _ in range(30):
