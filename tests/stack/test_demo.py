@@ -39,12 +39,13 @@ def test_rg_demo_succeeds_and_writes_a_recording(tmp_path):
         paths.add(str(chunk.entity_path))
     assert {"/rg/rg3/state/rollers/position", "/rg/rg3/cmd/joints/position"} <= paths, sorted(paths)[:20]
     # one clock: commands are stamped within 10 ms after the state sample they answer (the
-    # newest state stamped at or before it): a second clock would shift all of them; a loaded
-    # machine delays a few (p99 11 ms seen in a CI run), hence p95 and a looser maximum; a loaded
-    # run recorded only 32 stamped commands, which is sample enough for a shifted clock
+    # newest state stamped at or before it): a second clock would shift all of them. On 2 cores the
+    # sim's state stream pauses now and then (gaps up to 340 ms seen in one run; single command
+    # lags of 62-277 ms), so the median and p95 carry the check, not the maximum;
+    # a loaded run recorded only 32 stamped commands, which is sample enough for a shifted clock
     lag = command_lags_ms(rrd)
-    assert len(lag) > 20 and np.median(lag) < 10.0 and np.percentile(lag, 95) < 10.0 and np.max(lag) < 100.0, \
-        (np.median(lag), np.percentile(lag, 95), np.max(lag))
+    assert len(lag) > 20 and np.median(lag) < 10.0 and np.percentile(lag, 95) < 10.0, \
+        (len(lag), np.median(lag), np.percentile(lag, 95), np.max(lag))
     # a person sees the hand, the object's shape and the plan as ghosts, laid out by a blueprint
     assert reader.blueprints(), "no blueprint in the recording"
     from tests.recorder.rrd import read_rrd
