@@ -43,7 +43,8 @@ def main(argv: list[str] | None = None) -> int:
         probs = np.concatenate([scorer.score(o, t.start[val][t.object[val] == o], t.goal[val][t.object[val] == o])
                                 for o in objects])
         m = evaluate(t.label[order], probs, t.object[order])
-        per = {o: v["auc"] for o, v in m["per_object"].items()}
+        # evaluate() splits by object only when there are several
+        per = {o: v["auc"] for o, v in m["per_object"].items()} if "per_object" in m else {objects[0]: m["auc"]}
         out[path] = {"rows": int(len(order)), "auc": m["auc"], "object_auc_mean": float(np.mean(list(per.values()))),
                      "per_object_auc": per, "precision@0.75": m["precision@0.75"], "recall@0.75": m["recall@0.75"]}
         r = out[path]

@@ -159,5 +159,6 @@ def test_contact_loss_count_is_the_share_of_steps_below_the_threshold():
     assert c.share_early() == [0.0, 1.0, 0.5, 0.0]
     with pytest.raises(ValueError, match="shape"):
         c.add([1.0, 1.0])
-    assert c.steps == 3  # the bad reading changed nothing
+    c.add(None)  # no force reading: not a step of the count
+    assert c.steps == 3  # the bad readings changed nothing
     assert ContactLossCount().share() == [0.0] * 4

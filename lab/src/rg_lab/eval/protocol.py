@@ -205,8 +205,11 @@ class ContactLossCount:
     lost_early: np.ndarray = field(default_factory=lambda: np.zeros(len(hand.FINGERS)))
 
     def add(self, forces_n) -> None:
+        """One control step's roller forces (N, A-D); None (no force reading) is not counted."""
         from rg_controller.policy import CONTACT_FORCE_MIN_N
 
+        if forces_n is None:
+            return
         f = np.asarray(forces_n, dtype=float)
         if f.shape != self.lost.shape:
             raise ValueError(f"roller forces must have shape {self.lost.shape}, got {f.shape}")
@@ -246,7 +249,7 @@ class FinalErrorPolicy:
         if self.outcome_errors is None:
             target = self.run(seen)
             if target is not None:
-                self.contacts.add(obs.roller_forces_n)
+                self.contacts.add(getattr(obs, "roller_forces_n", None))
                 return target
             truth = Pose(tuple(obs.object_pos_m), tuple(obs.object_quat_wxyz))
             self.outcome_errors = pose_errors(self.goal, truth)
