@@ -148,17 +148,19 @@ def test_randomised_repeats_differ_and_a_run_cut_short_goes_on_until_no_progress
 
 
 def test_contact_loss_count_is_the_share_of_steps_below_the_threshold():
-    from rg_controller.policy import CONTACT_FORCE_MIN_N
+    from types import SimpleNamespace
+
+    from rg_controller.policy import CONTACT_FORCE_MIN_N, contact_lost_flags
     from rg_lab.eval.protocol import ContactLossCount
 
     c = ContactLossCount(early_steps=2)
     low = CONTACT_FORCE_MIN_N / 2
     for f in ([1.0, low, 1.0, 1.0], [1.0, low, low, 1.0], [float("nan"), 1.0, low, CONTACT_FORCE_MIN_N]):
-        c.add(f)
+        c.add(contact_lost_flags(SimpleNamespace(roller_forces_n=np.array(f))))  # as FinalErrorPolicy counts them
     assert c.share() == [0.0, round(2 / 3, 4), round(2 / 3, 4), 0.0]  # NaN: not a loss, as the controller reads it
     assert c.share_early() == [0.0, 1.0, 0.5, 0.0]
     with pytest.raises(ValueError, match="shape"):
-        c.add([1.0, 1.0])
-    c.add(None)  # no force reading: not a step of the count
+        c.add([True, False])
+    c.add(contact_lost_flags(SimpleNamespace(roller_forces_n=None)))  # no force reading: not a step of the count
     assert c.steps == 3  # the bad readings changed nothing
     assert ContactLossCount().share() == [0.0] * 4

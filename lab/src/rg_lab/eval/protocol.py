@@ -204,16 +204,14 @@ class ContactLossCount:
     lost: np.ndarray = field(default_factory=lambda: np.zeros(len(hand.FINGERS)))
     lost_early: np.ndarray = field(default_factory=lambda: np.zeros(len(hand.FINGERS)))
 
-    def add(self, forces_n) -> None:
-        """One control step's roller forces (N, A-D); None (no force reading) is not counted."""
-        from rg_controller.policy import CONTACT_FORCE_MIN_N
-
-        if forces_n is None:
+    def add(self, lost) -> None:
+        """One control step's loss flags (A-D, ``rg_controller.policy.contact_lost_flags``); None
+        (no force reading) is not counted."""
+        if lost is None:
             return
-        f = np.asarray(forces_n, dtype=float)
-        if f.shape != self.lost.shape:
-            raise ValueError(f"roller forces must have shape {self.lost.shape}, got {f.shape}")
-        out = f < CONTACT_FORCE_MIN_N  # as rg_controller.policy.contact_lost_flags reads them
+        out = np.asarray(lost, dtype=bool)
+        if out.shape != self.lost.shape:
+            raise ValueError(f"loss flags must have shape {self.lost.shape}, got {out.shape}")
         self.lost += out
         if self.steps < self.early_steps:
             self.lost_early += out
@@ -249,7 +247,9 @@ class FinalErrorPolicy:
         if self.outcome_errors is None:
             target = self.run(seen)
             if target is not None:
-                self.contacts.add(getattr(obs, "roller_forces_n", None))
+                from rg_controller.policy import contact_lost_flags
+
+                self.contacts.add(contact_lost_flags(obs))
                 return target
             truth = Pose(tuple(obs.object_pos_m), tuple(obs.object_quat_wxyz))
             self.outcome_errors = pose_errors(self.goal, truth)
