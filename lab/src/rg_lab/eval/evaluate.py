@@ -91,6 +91,9 @@ def add_arguments(e: argparse.ArgumentParser) -> None:
                    help="final errors where the run ends by itself: a run the budget cut short goes on until no progress (default: on)")
     e.add_argument("--set", action="append", default=[], metavar="NAME=VALUE",
                    help="ControllerConfig override, repeatable (e.g. --set reach_margin=0.1)")
+    e.add_argument("--planner-set", action="append", default=[], metavar="NAME=VALUE",
+                   help="PlannerConfig override for the planner conditions' plans and re-plans, repeatable "
+                        "(e.g. --planner-set max_connect_rot_rad=1.0472; 'none' for None)")
     e.add_argument("--max-replans", type=int, default=2,
                    help="planner conditions: re-plan from the current pose when a waypoint is not reached, at most this "
                         "many times per trial, as the controller service does (default: %(default)s; 0: open loop)")
@@ -127,6 +130,11 @@ def cmd_eval(args: argparse.Namespace) -> int:
     args.controller_overrides = parse_overrides(getattr(args, "set", None) or [])
     if args.controller_overrides:
         settings["controller_overrides"] = args.controller_overrides
+    from .planning import parse_planner_overrides
+
+    args.planner_overrides = parse_planner_overrides(getattr(args, "planner_set", None) or [])
+    if args.planner_overrides:
+        settings["planner_overrides"] = args.planner_overrides
     plans_path = out / "plans.json"
     plans = json.loads(plans_path.read_text()) if plans_path.exists() else {}
     why = check_resumable(out, settings, plans)
@@ -148,7 +156,8 @@ def cmd_eval(args: argparse.Namespace) -> int:
                 continue
             print(f"planning {obj} ({CONDITION_NAMES[c]}) ...", flush=True)
             plans[f"{c}/{obj}"] = plan_paths(obj, pairs_by_obj[obj], c, args.plan_timeout_s, processes=args.processes,
-                                             balanced_scores=args.balanced_scores)
+                                             balanced_scores=args.balanced_scores,
+                                             planner_overrides=args.planner_overrides)
             plans_path.write_text(json.dumps(plans))
     results_path = out / "results.jsonl"
     done = set()
@@ -186,8 +195,10 @@ def cmd_eval(args: argparse.Namespace) -> int:
     md = markdown(summary, settings, rows)
     (out / "summary.md").write_text(md)
     flags = [f"--{k.replace('_', '-')}" + ("" if isinstance(v, bool) else f" {v}") for k, v in settings.items()
-             if k not in ("quick", "randomisation", "final_approach", "controller_overrides") and v is not False]
+             if k not in ("quick", "randomisation", "final_approach", "controller_overrides", "planner_overrides")
+             and v is not False]
     flags += [f"--set {k}={v}" for k, v in settings.get("controller_overrides", {}).items()]
+    flags += [f"--planner-set {k}={v}" for k, v in settings.get("planner_overrides", {}).items()]
     if settings["randomisation"] == NOMINAL.to_dict():
         flags.append("--nominal")
     if not settings["final_approach"]["enabled"]:

@@ -90,15 +90,17 @@ def _replanner(obj: str, goal: Pose, replan: dict, seed: int):
     from .planning import _PLANNER, _init_planner
 
     def planner(pose: Pose):
-        from rg_planner.core import PlannerConfig, plan
+        from rg_planner.core import plan
         from rg_planner.core.feasible import feasibility_for
+
+        from .planning import planner_config
 
         if not hand.in_workspace(pose.position):
             return None
         if _PLANNER.get("loaded") != (replan["model"], replan["balanced_scores"]):
             _init_planner(replan["model"], replan["balanced_scores"])
             _PLANNER["loaded"] = (replan["model"], replan["balanced_scores"])
-        res = plan(pose, goal, _PLANNER["scorer"], obj, PlannerConfig(timeout_s=replan["timeout_s"]), seed=seed,
+        res = plan(pose, goal, _PLANNER["scorer"], obj, planner_config(replan["timeout_s"], replan.get("planner_overrides")), seed=seed,
                    feasible=feasibility_for(obj))
         return tuple(res.waypoints[1:]) if res.found else None
 
@@ -122,7 +124,8 @@ def trial_job(t: Trial, pairs_by_obj: dict, plans: dict, args: argparse.Namespac
             "controller": dict(getattr(args, "controller_overrides", None) or {}), "keep_trajectory": keep_trajectory,
             "replan": None if t.condition == "c3" else {
                 "max_replans": int(getattr(args, "max_replans", 0)), "model": p.get("model"),
-                "balanced_scores": bool(getattr(args, "balanced_scores", False)), "timeout_s": float(getattr(args, "plan_timeout_s", 30.0))}}
+                "balanced_scores": bool(getattr(args, "balanced_scores", False)), "timeout_s": float(getattr(args, "plan_timeout_s", 30.0)),
+                "planner_overrides": dict(getattr(args, "planner_overrides", None) or {})}}
 
 
 def map_trials(jobs: list[dict], processes: int):

@@ -42,9 +42,12 @@ def check_resumable(out: Path, settings: dict, plans: dict) -> str | None:
     if path.exists():
         old = json.loads(path.read_text())
         for k in ("pairs", "repeats", "steps_per_waypoint", "seed", "quick", "randomisation", "final_approach",
-                  "controller_overrides", "max_replans"):
+                  "max_replans"):
             if k in settings and old.get(k) != settings[k]:
                 return f"{path} was made with {k}={old[k]!r}, this run has {settings[k]!r}"
+        for k in ("controller_overrides", "planner_overrides"):  # absent: none
+            if (old.get(k) or {}) != (settings.get(k) or {}):
+                return f"{path} was made with {k}={old.get(k) or {}!r}, this run has {settings.get(k) or {}!r}"
         # folders from before the option existed stopped at the first unreached waypoint
         if old.get("on_waypoint_failure", "stop") != settings["on_waypoint_failure"]:
             return (f"{path} was made with on_waypoint_failure={old.get('on_waypoint_failure', 'stop')!r}, "
@@ -60,6 +63,9 @@ def check_resumable(out: Path, settings: dict, plans: dict) -> str | None:
         if paths[0].get("feasibility") != PLAN_FEASIBILITY:
             return (f"the {cond} plans for {obj} were made without the planner's grasp-feasibility test "
                     f"(feasibility={paths[0].get('feasibility')!r}, this code: {PLAN_FEASIBILITY!r})")
+        if (paths[0].get("planner_overrides") or {}) != (settings.get("planner_overrides") or {}):
+            return (f"the {cond} plans for {obj} were made with planner overrides "
+                    f"{paths[0].get('planner_overrides') or {}!r}, this run has {settings.get('planner_overrides') or {}!r}")
         if paths[0].get("timeout_s") != settings["plan_timeout_s"]:
             return f"the {cond} plans for {obj} were made with a {paths[0].get('timeout_s')} s planning budget"
     return None
@@ -67,11 +73,13 @@ def check_resumable(out: Path, settings: dict, plans: dict) -> str | None:
 
 def plan_paths(obj: str, pairs: list[tuple[Pose, Pose]], condition: str, timeout_s: float,
                scorer=None, model: str | None = None, sha: str = "", processes: int = 1,
-               balanced_scores: bool = False) -> list[dict]:
+               balanced_scores: bool = False, planner_overrides: dict | None = None) -> list[dict]:
     """Waypoints (without the start) per pair for a planner condition, planned in ``processes``
     worker processes (one torch thread and one copy of the model each). ``scorer``: injected
-    instead of the condition's shipped model (in this process; for tests)."""
-    jobs = [(obj, i, start.to_dict(), goal.to_dict(), timeout_s) for i, (start, goal) in enumerate(pairs)]
+    instead of the condition's shipped model (in this process; for tests). ``planner_overrides``:
+    ``PlannerConfig`` fields other than the defaults (recorded in every plan)."""
+    overrides = dict(planner_overrides or {})
+    jobs = [(obj, i, start.to_dict(), goal.to_dict(), timeout_s, overrides) for i, (start, goal) in enumerate(pairs)]
     if scorer is None:
         model = condition_model(obj, condition)
         sha = model_sha256(model)
@@ -85,7 +93,47 @@ def plan_paths(obj: str, pairs: list[tuple[Pose, Pose]], condition: str, timeout
     else:
         _PLANNER["scorer"] = scorer
         results = [_plan_one(j) for j in jobs]
-    return [{"model": model, "model_sha256": sha, "balanced_scores": balanced_scores, **r} for r in results]
+    return [{"model": model, "model_sha256": sha, "balanced_scores": balanced_scores,
+             **({"planner_overrides": overrides} if overrides else {}), **r} for r in results]
+
+
+def planner_config(timeout_s: float, overrides: dict | None = None):
+    """The planner's defaults with the run's budget and ``PlannerConfig`` overrides."""
+    from rg_planner.core import PlannerConfig
+
+    return PlannerConfig(**{**(overrides or {}), "timeout_s": timeout_s})
+
+
+def parse_planner_overrides(items: list[str]) -> dict:
+    """``name=value`` pairs into typed ``PlannerConfig`` overrides (``none`` for an optional
+    field's None); an unknown name or a value the config refuses is a clear error."""
+    from dataclasses import fields
+
+    from rg_planner.core import PlannerConfig
+
+    defaults = PlannerConfig()
+    simple = {f.name for f in fields(PlannerConfig)
+              if isinstance(getattr(defaults, f.name), (bool, int, float)) or getattr(defaults, f.name) is None}
+    simple.discard("timeout_s")  # --plan-timeout-s
+    out: dict = {}
+    for item in items:
+        name, sep, value = item.partition("=")
+        if not sep or name not in simple:
+            raise SystemExit(f"--planner-set: expected NAME=VALUE with NAME one of {sorted(simple)}, got {item!r}")
+        d = getattr(defaults, name)
+        if value.lower() == "none":
+            out[name] = None
+        elif isinstance(d, bool):
+            out[name] = value.lower() in ("1", "true", "yes", "on")
+        elif isinstance(d, int):
+            out[name] = int(value)
+        else:
+            out[name] = float(value)
+    try:
+        PlannerConfig(**out)
+    except (TypeError, ValueError) as exc:
+        raise SystemExit(f"--planner-set: {exc}") from exc
+    return out
 
 
 _PLANNER: dict = {}
@@ -100,14 +148,15 @@ def _init_planner(model: str, balanced_scores: bool = False) -> None:
 
 
 def _plan_one(job: tuple) -> dict:
-    from rg_planner.core import PlannerConfig, plan
+    from rg_planner.core import plan
     from rg_planner.core.feasible import feasibility_for  # as the planner service plans (feasible_candidates)
 
-    obj, i, start, goal, timeout_s = job
+    obj, i, start, goal, timeout_s, overrides = job
     start = Pose.of(start["pos_m"], start["quat_wxyz"])
     goal = Pose.of(goal["pos_m"], goal["quat_wxyz"])
     t0 = time.perf_counter()
-    res = plan(start, goal, _PLANNER["scorer"], obj, PlannerConfig(timeout_s=timeout_s), seed=i, feasible=feasibility_for(obj))
+    res = plan(start, goal, _PLANNER["scorer"], obj, planner_config(timeout_s, overrides), seed=i,
+               feasible=feasibility_for(obj))
     wall = time.perf_counter() - t0
     wps = [w.to_dict() for w in res.waypoints[1:]] if res.found else [goal.to_dict()]
     return {"found": bool(res.found), "waypoints": wps, "planning_time_s": wall, "timeout_s": timeout_s,
