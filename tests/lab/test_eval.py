@@ -202,38 +202,32 @@ def test_fisher_comparisons_match_the_hypergeometric_closed_form():
 
 def test_planner_overrides_are_parsed_used_recorded_and_not_mixed(tmp_path):
     """``--planner-set``: typed PlannerConfig overrides (a bad name or value refused), used by
-    the plans (a join cap of 20 deg makes a 57-degree turn that the always-reachable scorer
-    would take in one edge a path of several), recorded in each plan, and a folder planned
-    with other overrides is not resumed."""
-    import math
-
-    from rg_common.geometry import Pose, quat_angle_between, quat_from_axis_angle
+    the plans (without the direct start -> goal check, Algorithm 1 as written, an
+    always-reachable scorer's one-edge path becomes a path through at least one tree node),
+    recorded in each plan, and a folder planned with other overrides is not resumed."""
+    from rg_common.geometry import Pose, quat_from_axis_angle
     from rg_planner.core.scorer import ConstantScorer
-    from rg_lab.eval.planning import check_resumable, parse_planner_overrides, plan_paths
+    from rg_lab.eval.planning import check_resumable, model_sha256, parse_planner_overrides, plan_paths
 
-    assert parse_planner_overrides(["max_connect_rot_rad=0.35", "restarts=3", "shortcut=false",
+    assert parse_planner_overrides(["max_extend_rot_rad=1.0", "restarts=3", "shortcut=false",
                                     "max_path_edges=none"]) == {
-        "max_connect_rot_rad": 0.35, "restarts": 3, "shortcut": False, "max_path_edges": None}
-    for bad in (["no_such_field=1"], ["max_connect_rot_rad=-1"], ["restarts"], ["timeout_s=3"]):
+        "max_extend_rot_rad": 1.0, "restarts": 3, "shortcut": False, "max_path_edges": None}
+    for bad in (["no_such_field=1"], ["max_extend_rot_rad=-1"], ["restarts"], ["timeout_s=3"]):
         with pytest.raises(SystemExit, match="--planner-set"):
             parse_planner_overrides(bad)
 
     start = Pose.identity()
     goal = Pose.of([0.004, 0.0, 0.0], quat_from_axis_angle([0, 0, 1], 1.0))
-    overrides = {"max_connect_rot_rad": math.radians(20)}
+    overrides = {"direct_connect_first": False, "shortcut": False}
     (free,) = plan_paths("cube", [(start, goal)], "c2", 10.0, scorer=ConstantScorer(1.0), model="const", sha="x")
-    (capped,) = plan_paths("cube", [(start, goal)], "c2", 10.0, scorer=ConstantScorer(1.0), model="const", sha="x",
-                           planner_overrides=overrides)
+    (faithful,) = plan_paths("cube", [(start, goal)], "c2", 10.0, scorer=ConstantScorer(1.0), model="const", sha="x",
+                             planner_overrides=overrides)
     assert len(free["waypoints"]) == 1 and "planner_overrides" not in free
-    assert capped["found"] and len(capped["waypoints"]) >= 2 and capped["planner_overrides"] == overrides
-    last = [Pose.of(w["pos_m"], w["quat_wxyz"]) for w in capped["waypoints"][-2:]]
-    assert quat_angle_between(last[0].quat, last[1].quat) <= math.radians(20) + 1e-9
+    assert faithful["found"] and len(faithful["waypoints"]) >= 2 and faithful["planner_overrides"] == overrides
+    assert faithful["waypoints"][-1] == goal.to_dict()
 
     settings = {"pairs": 1, "repeats": 1, "steps_per_waypoint": 600, "seed": 0, "quick": False,
                 "plan_timeout_s": 10.0, "balanced_scores": False, "on_waypoint_failure": "next"}
-    capped = {**capped, "model": "unified", "feasibility": "candidates+steps"}
-    from rg_lab.eval.planning import model_sha256
-
-    capped["model_sha256"] = model_sha256("unified")
-    assert check_resumable(tmp_path, {**settings, "planner_overrides": overrides}, {"c2/cube": [capped]}) is None
-    assert "planner overrides" in check_resumable(tmp_path, settings, {"c2/cube": [capped]})
+    faithful = {**faithful, "model": "unified", "feasibility": "candidates+steps", "model_sha256": model_sha256("unified")}
+    assert check_resumable(tmp_path, {**settings, "planner_overrides": overrides}, {"c2/cube": [faithful]}) is None
+    assert "planner overrides" in check_resumable(tmp_path, settings, {"c2/cube": [faithful]})

@@ -390,30 +390,3 @@ def test_shortcut_robust_copies_never_lower_the_ranking_minimum():
     assert min(b.edge_scores) >= min(a.edge_scores)
     assert all(s > cfg.threshold for s in b.nominal_edge_scores)
 
-
-def test_max_connect_rot_limits_every_join():
-    """With every edge rated reachable, a 150-degree turn is one direct edge; with joins capped at
-    30 deg no direct edge, goal connection or shortcut turns farther than 30 deg, so the path
-    needs at least 150 / max(30, 120 deg step limit) edges, and the last edge (a goal join)
-    turns at most 30 deg. (An uncapped plan with the direct check off joins the goal from the
-    first new node: two edges.)"""
-    start = Pose.identity()
-    goal = Pose.of((0.004, 0.0, 0.0), quat_from_axis_angle([0, 0, 1], math.radians(150)))
-    everything = ConstantScorer(0.9)
-    full = dataclasses.replace(FAST, direct_connect_first=True, shortcut=True)
-    assert plan(start, goal, everything, None, full, seed=0).waypoints == (start, goal)
-    uncapped = plan(start, goal, everything, None, dataclasses.replace(full, direct_connect_first=False), seed=0)
-    assert uncapped.found and len(uncapped.waypoints) - 1 <= 2
-    cap = math.radians(30)
-    capped = plan(start, goal, everything, None, dataclasses.replace(full, max_connect_rot_rad=cap), seed=0)
-    assert capped.found and len(capped.waypoints) - 1 >= 2
-    w = capped.waypoints
-    assert quat_angle_between(w[-2].quat, w[-1].quat) <= cap + 1e-9
-    for a, b in zip(w[:-1], w[1:]):  # tree steps (<= 120 deg) or joins (<= 30 deg)
-        assert quat_angle_between(a.quat, b.quat) <= FAST.max_extend_rot_rad + 1e-9
-
-
-def test_max_connect_rot_must_be_positive():
-    for bad in (0.0, -1.0, math.nan):
-        with pytest.raises(ValueError, match="max_connect_rot_rad"):
-            PlannerConfig(max_connect_rot_rad=bad)

@@ -93,7 +93,7 @@ def add_arguments(e: argparse.ArgumentParser) -> None:
                    help="ControllerConfig override, repeatable (e.g. --set reach_margin=0.1)")
     e.add_argument("--planner-set", action="append", default=[], metavar="NAME=VALUE",
                    help="PlannerConfig override for the planner conditions' plans and re-plans, repeatable "
-                        "(e.g. --planner-set max_connect_rot_rad=1.0472; 'none' for None)")
+                        "(e.g. --planner-set max_extend_rot_rad=1.0472; 'none' for None)")
     e.add_argument("--max-replans", type=int, default=2,
                    help="planner conditions: re-plan from the current pose when a waypoint is not reached, at most this "
                         "many times per trial, as the controller service does (default: %(default)s; 0: open loop)")

@@ -73,13 +73,6 @@ class PlannerConfig:
     """Goal connections that would give a longer path are not taken (the search goes on), and
     nodes too deep to lead to such a connection are not chosen as p_near. their code: paths over
     8 edges count as failures. None: no limit (Algorithm 1 as written)."""
-    max_connect_rot_rad: float | None = None
-    """Joins limited in rotation (ours, issue 20): the direct start -> goal edge, the goal check
-    from a new node and a shortcut are tried only between poses at most this far apart in
-    rotation, so that a path's large turns come from the tree's own steps (at most
-    ``max_extend_rot_rad`` each) instead of one long join the classifier over-rates (the failing
-    edges of the open cube's ablation plans were goal joins of 85-143 deg). None: any join
-    (Algorithm 1 as written checks the goal from every new node)."""
     skip_repeated_goal_expansion: bool = True
     """When the candidate is the goal and its nearest node was already expanded toward the goal,
     skip the (identical) expansion. Same outcome as Algorithm 1 with a deterministic classifier,
@@ -154,8 +147,6 @@ class PlannerConfig:
             count("first_steps", 1)
         if self.max_path_edges is not None:
             count("max_path_edges", 1)
-        if self.max_connect_rot_rad is not None:
-            positive("max_connect_rot_rad")
         if not (math.isfinite(self.goal_tolerance) and self.goal_tolerance >= 0):
             raise ValueError(f"PlannerConfig.goal_tolerance must be >= 0, got {self.goal_tolerance!r}")
         for name in ("robust_pos_m", "robust_rot_rad"):

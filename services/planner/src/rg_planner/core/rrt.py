@@ -464,7 +464,7 @@ def _search(start: np.ndarray, goal: np.ndarray, score: _CountingScorer, cfg: Pl
         is_goal = rho_to_goal(new) <= cfg.goal_tolerance
         ok = is_goal & edges_ok(depth, 1)
         goal_scores = np.full(new.shape[0], math.nan)
-        check = ~is_goal & _joinable(new, goal, cfg)
+        check = ~is_goal
         if edges_ok(depth, 2) and check.any():
             goal_scores[check] = score(new[check], np.broadcast_to(goal, (int(check.sum()), POSE_DIM)).copy())
             ok |= check & (goal_scores > thr)
@@ -566,14 +566,12 @@ def _shortcut(path: np.ndarray, nominal: np.ndarray, ranking: np.ndarray, score:
     if n <= 2:
         return path, nominal, ranking
     ii, jj = np.triu_indices(n, k=2)
-    joinable = _joinable(path[ii], path[jj], cfg)
-    ii, jj = ii[joinable], jj[joinable]
-    direct = dict(zip(zip(ii.tolist(), jj.tolist()), score(path[ii], path[jj]).tolist())) if ii.size else {}
+    direct = dict(zip(zip(ii.tolist(), jj.tolist()), score(path[ii], path[jj]).tolist()))
     keep, new_nominal, new_ranking = [0], [], []
     i = 0
     while i < n - 1:
         for j in range(n - 1, i + 1, -1):
-            s = direct.get((i, j), -math.inf)  # -inf: too far apart to join
+            s = direct[(i, j)]
             if not (s > cfg.threshold and s >= float(nominal[i:j].min())):
                 continue
             edge = path[[i, j]]
@@ -590,16 +588,6 @@ def _shortcut(path: np.ndarray, nominal: np.ndarray, ranking: np.ndarray, score:
         keep.append(j)
         i = j
     return path[keep], np.array(new_nominal), np.array(new_ranking)
-
-
-def _joinable(a: np.ndarray, b: np.ndarray, cfg: PlannerConfig) -> np.ndarray:
-    """(n,) bool: may poses ``a`` (n, 7) be joined directly to ``b`` ((n, 7) or (7,)) under
-    ``cfg.max_connect_rot_rad``."""
-    a = np.atleast_2d(a)
-    if cfg.max_connect_rot_rad is None:
-        return np.ones(a.shape[0], dtype=bool)
-    b = np.broadcast_to(b, a.shape)
-    return np.asarray(quat_angle_many(a[:, QUAT], b[:, QUAT]), dtype=float).reshape(-1) <= cfg.max_connect_rot_rad
 
 
 def _rank_key(scores: np.ndarray, index: int) -> tuple[float, int, int]:
@@ -648,7 +636,7 @@ def plan(start: Pose, goal: Pose, scorer: Scorer, cloud: Any = None, config: Pla
         # no motion: score 1 by definition (the classifier never saw such pairs; data generation
         # skips pairs already within tolerance)
         return _one_edge(start, goal, start_row, goal_row, 1.0, 0, float(clock() - t0))
-    if cfg.direct_connect_first and bool(_joinable(start_row[None, :], goal_row, cfg)[0]):  # not in Algorithm 1
+    if cfg.direct_connect_first:  # not in Algorithm 1
         direct = float(counter(start_row[None, :], goal_row[None, :])[0])
         if direct > cfg.threshold:
             return _one_edge(start, goal, start_row, goal_row, direct, 1, float(clock() - t0))
