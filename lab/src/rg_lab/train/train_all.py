@@ -24,6 +24,8 @@ then write the model card.
 * **Warm start** (``--init-from DIR``): each model begins from ``DIR/<name>.pt`` (same network
   settings), e.g. the previous models when new labels are few; recorded as ``warm_start``.
 * **Card**: ``MODEL_CARD.md`` in ``--out`` (``rg_lab.train.card``) after the last model.
+* **ONNX**: each retrained model's ``NAME.onnx`` is exported again (``refresh_onnx``; with the
+  planner's ``export`` extra installed, else the stale exports are named with the command).
 """
 
 from __future__ import annotations
@@ -284,6 +286,41 @@ def build_parser() -> argparse.ArgumentParser:
     return p
 
 
+ONNX_EXPORT_COMMAND = "uv run --with onnx --with onnxscript python -m rg_planner.learn.onnx_export"
+
+
+def refresh_onnx(out: str | os.PathLike, names: list[str], exporter=None, log=print) -> list[str]:
+    """Re-export ``NAME.onnx`` beside each retrained ``NAME.pt`` in ``out`` (the planner service's
+    onnx runtime loads it: a stale export would score with the old weights). ``exporter``:
+    ``(pt_path) -> (onnx_path, max difference)``, default ``rg_planner.learn.onnx_export.
+    export_model``; without the ``export`` extra (onnx, onnxscript) nothing is written and the
+    stale files are named with the command that re-exports them. Returns the names left stale."""
+    out = Path(out)
+    pts = [out / f"{n}.pt" for n in names if (out / f"{n}.pt").is_file()]
+    if not pts:
+        return []
+    if exporter is None:
+        try:
+            import onnx  # noqa: F401
+            import onnxscript  # noqa: F401
+        except ImportError:
+            stale = [p.stem for p in pts if p.with_suffix(".onnx").exists()]
+            if stale:
+                log(f"ONNX exports now stale (the export extra is not installed): {', '.join(stale)}; re-export with "
+                    f"{ONNX_EXPORT_COMMAND} {' '.join(str(out / (n + '.pt')) for n in stale)}")
+            return stale
+        from rg_planner.learn.onnx_export import export_model as exporter
+    stale = []
+    for pt in pts:
+        try:
+            path, diff = exporter(pt)
+            log(f"onnx: {path} (max |p_torch - p_onnx| = {diff:.2g})")
+        except Exception as exc:  # noqa: BLE001 - reported, the .pt models stand
+            stale.append(pt.stem)
+            log(f"onnx export of {pt} failed: {exc}")
+    return stale
+
+
 def main(argv: list[str] | None = None) -> int:
     a = build_parser().parse_args(argv)
     if a.parallel < 1 or (a.threads is not None and a.threads < 1):
@@ -291,6 +328,7 @@ def main(argv: list[str] | None = None) -> int:
     Path(a.out).mkdir(parents=True, exist_ok=True)
     jobs = plan_jobs(a)
     results = run_jobs(jobs, a.parallel, a.threads)
+    refresh_onnx(a.out, [r["name"] for r in results if r["ok"]])
     if not a.no_card:
         from rg_lab.train.card import write_card
 
