@@ -231,3 +231,20 @@ def test_planner_overrides_are_parsed_used_recorded_and_not_mixed(tmp_path):
     faithful = {**faithful, "model": "unified", "feasibility": "candidates+steps", "model_sha256": model_sha256("unified")}
     assert check_resumable(tmp_path, {**settings, "planner_overrides": overrides}, {"c2/cube": [faithful]}) is None
     assert "planner overrides" in check_resumable(tmp_path, settings, {"c2/cube": [faithful]})
+
+
+def test_a_folder_made_with_overrides_is_not_resumed_without_them(tmp_path):
+    """The settings check compares the controller and planner overrides both ways: a folder
+    made with ``--set`` / ``--planner-set`` is not resumed by a run without them, nor the reverse."""
+    import json
+
+    from rg_lab.eval.planning import check_resumable
+
+    settings = {"pairs": 5, "repeats": 5, "steps_per_waypoint": 600, "seed": 0, "quick": False,
+                "plan_timeout_s": 30.0, "balanced_scores": False, "on_waypoint_failure": "next"}
+    for key, value in (("controller_overrides", {"contact_loss_steps": 5}), ("planner_overrides", {"restarts": 3})):
+        (tmp_path / "settings.json").write_text(json.dumps({**settings, key: value}))
+        assert key in check_resumable(tmp_path, settings, {})
+        assert check_resumable(tmp_path, {**settings, key: value}, {}) is None
+        (tmp_path / "settings.json").write_text(json.dumps(settings))
+        assert key in check_resumable(tmp_path, {**settings, key: value}, {})
