@@ -215,6 +215,14 @@ def test_planner_overrides_are_parsed_used_recorded_and_not_mixed(tmp_path):
     for bad in (["no_such_field=1"], ["max_extend_rot_rad=-1"], ["restarts"], ["timeout_s=3"]):
         with pytest.raises(SystemExit, match="--planner-set"):
             parse_planner_overrides(bad)
+    # --set goes through the same parser, typed from ControllerConfig's defaults
+    from rg_lab.eval.primitive_steps import parse_overrides
+
+    assert parse_overrides(["contact_loss_steps=5", "contact_model=sphere", "contact_ik=0", "reach_margin=0.1"]) == {
+        "contact_loss_steps": 5, "contact_model": "sphere", "contact_ik": False, "reach_margin": 0.1}
+    for bad in (["no_such_field=1"], ["contact_loss_steps=many"]):
+        with pytest.raises(SystemExit, match="--set"):
+            parse_overrides(bad)
 
     start = Pose.identity()
     goal = Pose.of([0.004, 0.0, 0.0], quat_from_axis_angle([0, 0, 1], 1.0))

@@ -389,4 +389,3 @@ def test_shortcut_robust_copies_never_lower_the_ranking_minimum():
     assert a.found and b.found and len(b.waypoints) <= len(a.waypoints)
     assert min(b.edge_scores) >= min(a.edge_scores)
     assert all(s > cfg.threshold for s in b.nominal_edge_scores)
-

@@ -87,21 +87,19 @@ def _replanner(obj: str, goal: Pose, replan: dict, seed: int):
     sim does not advance while it plans (the service's hand holds its targets meanwhile)."""
     from rg_common import hand
 
-    from .planning import _PLANNER, _init_planner
+    from .planning import _PLANNER, _init_planner, planner_config
 
     def planner(pose: Pose):
         from rg_planner.core import plan
         from rg_planner.core.feasible import feasibility_for
-
-        from .planning import planner_config
 
         if not hand.in_workspace(pose.position):
             return None
         if _PLANNER.get("loaded") != (replan["model"], replan["balanced_scores"]):
             _init_planner(replan["model"], replan["balanced_scores"])
             _PLANNER["loaded"] = (replan["model"], replan["balanced_scores"])
-        res = plan(pose, goal, _PLANNER["scorer"], obj, planner_config(replan["timeout_s"], replan.get("planner_overrides")), seed=seed,
-                   feasible=feasibility_for(obj))
+        cfg = planner_config(replan["timeout_s"], replan.get("planner_overrides"))
+        res = plan(pose, goal, _PLANNER["scorer"], obj, cfg, seed=seed, feasible=feasibility_for(obj))
         return tuple(res.waypoints[1:]) if res.found else None
 
     return planner

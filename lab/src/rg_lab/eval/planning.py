@@ -105,35 +105,13 @@ def planner_config(timeout_s: float, overrides: dict | None = None):
 
 
 def parse_planner_overrides(items: list[str]) -> dict:
-    """``name=value`` pairs into typed ``PlannerConfig`` overrides (``none`` for an optional
-    field's None); an unknown name or a value the config refuses is a clear error."""
-    from dataclasses import fields
-
+    """``name=value`` pairs into typed ``PlannerConfig`` overrides (``--planner-set``; ``none``
+    for None; the budget is ``--plan-timeout-s``)."""
     from rg_planner.core import PlannerConfig
 
-    defaults = PlannerConfig()
-    simple = {f.name for f in fields(PlannerConfig)
-              if isinstance(getattr(defaults, f.name), (bool, int, float)) or getattr(defaults, f.name) is None}
-    simple.discard("timeout_s")  # --plan-timeout-s
-    out: dict = {}
-    for item in items:
-        name, sep, value = item.partition("=")
-        if not sep or name not in simple:
-            raise SystemExit(f"--planner-set: expected NAME=VALUE with NAME one of {sorted(simple)}, got {item!r}")
-        d = getattr(defaults, name)
-        if value.lower() == "none":
-            out[name] = None
-        elif isinstance(d, bool):
-            out[name] = value.lower() in ("1", "true", "yes", "on")
-        elif isinstance(d, int):
-            out[name] = int(value)
-        else:
-            out[name] = float(value)
-    try:
-        PlannerConfig(**out)
-    except (TypeError, ValueError) as exc:
-        raise SystemExit(f"--planner-set: {exc}") from exc
-    return out
+    from .overrides import parse_config_overrides
+
+    return parse_config_overrides(PlannerConfig, items, "--planner-set", exclude=("timeout_s",))
 
 
 _PLANNER: dict = {}

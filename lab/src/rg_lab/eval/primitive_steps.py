@@ -38,7 +38,6 @@ import json
 import math
 import sys
 import time
-from dataclasses import fields
 from pathlib import Path
 
 import numpy as np
@@ -124,19 +123,12 @@ def config_digest(cfg) -> str:
 
 
 def parse_overrides(items: list[str]) -> dict:
-    """``name=value`` pairs into typed ``ControllerConfig`` overrides."""
+    """``name=value`` pairs into typed ``ControllerConfig`` overrides (``--set``)."""
     from rg_controller.core import ControllerConfig
 
-    defaults = ControllerConfig()
-    types = {f.name: type(getattr(defaults, f.name)) for f in fields(ControllerConfig)}
-    out = {}
-    for item in items:
-        name, _, value = item.partition("=")
-        if name not in types:
-            raise SystemExit(f"--set: unknown ControllerConfig field {name!r}")
-        t = types[name]
-        out[name] = (value.lower() in ("1", "true", "yes", "on")) if t is bool else t(value)
-    return out
+    from .overrides import parse_config_overrides
+
+    return parse_config_overrides(ControllerConfig, items, "--set")
 
 
 # ------------------------------------------------------------------ episodes
