@@ -161,6 +161,57 @@ def test_replans_are_bounded():
         ExecutionConfig(max_replans=-1)
 
 
+def test_a_replan_starts_inside_the_workspace_box():
+    import math
+
+    import numpy as np
+
+    from rg_common import hand
+    from rg_controller.core.execution import replan_start
+
+    hx, hy, hz = hand.WORKSPACE_HALF_EXTENT_M
+    q = (math.cos(0.3), 0.0, math.sin(0.3), 0.0)
+    inside = Pose.of([hx - 0.001, 0.0, -hz + 0.001], q)
+    assert replan_start(inside, 0.01) is inside
+    # 4 mm beyond +x and 3 mm below -z: the box's corner point nearest it, same orientation
+    out = replan_start(Pose.of([hx + 0.004, 0.002, -hz - 0.003], q), 0.01)
+    assert out is not None and np.allclose(out.position, [hx, 0.002, -hz], atol=1e-12)
+    assert np.allclose(out.quat, q, atol=1e-12)
+    assert replan_start(Pose.of([0.0, hy + 0.0101, 0.0], q), 0.01) is None  # left the hand's reach
+    assert replan_start(Pose.of([0.0, hy + 0.001, 0.0], q), 0.0) is None  # 0: only from inside the box
+    assert replan_start(Pose.of([math.nan, 0.0, 0.0], q), 0.01) is None
+    for bad in (-0.001, math.inf, math.nan):
+        with pytest.raises(ValueError):
+            ExecutionConfig(replan_outside_m=bad)
+
+
+def test_a_run_outside_the_box_replans_from_the_box_and_drives_back_into_it_first():
+    import numpy as np
+
+    from rg_common import hand
+    from rg_controller.core.execution import WaypointRun, WaypointStatus as S
+
+    hx = hand.WORKSPACE_HALF_EXTENT_M[0]
+    outside = Pose.of([hx + 0.003, 0.0, 0.0], [1, 0, 0, 0])  # the object, 3 mm beyond +x
+    run = WaypointRun((FAR,), SHORT, ExecutionConfig(max_replans=1))
+    assert _drive_until_plan_or_end(run, outside).needs_plan
+    start = run.plan_start(outside)
+    assert start is not None and np.allclose(start.position, [hx, 0.0, 0.0])
+    run.replan((FAR,))  # the planner's path from ``start``
+    assert run.waypoints == (FAR, start, FAR) and run.index == 1 and run.replans == 1
+    # the shift back (3 mm: within the 5 mm tolerance) is reached at once, then the goal is driven
+    _drive_until_plan_or_end(run, outside)
+    assert run.done and run.waypoint_status() == (S.REPLANNED, S.REACHED, S.FAILED)
+    # too far out: no start, and the run goes on by the failure rules
+    run = WaypointRun((FAR,), SHORT, ExecutionConfig(max_replans=1))
+    gone = Pose.of([hx + 0.02, 0.0, 0.0], [1, 0, 0, 0])
+    assert _drive_until_plan_or_end(run, gone).needs_plan and run.plan_start(gone) is None
+    run.replan(None)
+    assert run.done and run.replans == 0 and run.waypoint_status() == (S.FAILED,)
+    with pytest.raises(RuntimeError):
+        run.plan_start(gone)
+
+
 def test_an_abort_while_waiting_for_a_plan_ends_the_run_with_the_failure():
     from rg_controller.core.execution import WaypointRun, WaypointStatus as S
 
@@ -172,8 +223,10 @@ def test_an_abort_while_waiting_for_a_plan_ends_the_run_with_the_failure():
 
 @pytest.mark.slow
 def test_the_policy_replans_from_the_current_pose_in_the_sim(sim):
-    """An unreachable waypoint (4 cm along x) fails; the planner, asked from where the cube
-    is, answers with the settled start, which the controller reaches."""
+    """An unreachable waypoint (4 cm along x) fails with the cube pushed just past the
+    workspace box's +x face; the planner is asked from the nearest pose inside the box and
+    answers with the settled start: the run drives back into the box, then to the start."""
+    from rg_common import hand
     from rg_lab.batch import EpisodeSpec, run_episode
     from rg_controller.core.execution import WaypointStatus as S
 
@@ -187,7 +240,12 @@ def test_the_policy_replans_from_the_current_pose_in_the_sim(sim):
     policy = WaypointPolicy((BEYOND_REACH, BEYOND_REACH), CFG, execution=ExecutionConfig(max_replans=1), planner=planner)
     traj = run_episode(sim, EpisodeSpec("cube", Pose.identity(), seed=0, steps=3 * CFG.max_steps + 1), policy)
     assert traj.grasp_ok and policy.termination is T.REACHED
-    assert len(asked) == 1 and policy.run.waypoint_status() == (S.REPLANNED, S.REACHED)
-    # asked from the pose where the failed episode left the cube, not from the start
+    # where the failed episode left the cube: beyond the box's +x face, by less than 10 mm
     k = policy.outcomes[0][2]
-    assert abs(asked[0].position[0] - traj.object_pos_m[k][0]) < 1e-9
+    hx = hand.WORKSPACE_HALF_EXTENT_M[0]
+    left = traj.object_pos_m[k]
+    assert hx < left[0] < hx + 0.010 and hand.in_workspace(left, margin_m=0.010)
+    assert len(asked) == 1 and abs(asked[0].position[0] - hx) < 1e-12
+    assert abs(asked[0].position[1] - left[1]) < 1e-9 and abs(asked[0].position[2] - left[2]) < 1e-9
+    assert policy.run.waypoints[1] == asked[0]
+    assert policy.run.waypoint_status() == (S.REPLANNED, S.REACHED, S.REACHED)

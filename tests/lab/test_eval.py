@@ -135,6 +135,21 @@ def test_trials_run_with_another_waypoint_failure_mode_are_not_resumed(tmp_path)
     assert check_resumable(tmp_path, {**settings, "on_waypoint_failure": "stop"}, {}) is None
 
 
+def test_trials_run_with_another_replan_rule_are_not_resumed(tmp_path):
+    """Folders from before --replan-outside-mm re-planned only from inside the workspace box (0)."""
+    import json
+
+    from rg_lab.eval.planning import check_resumable
+
+    settings = {"pairs": 5, "repeats": 5, "steps_per_waypoint": 600, "seed": 0, "quick": False,
+                "plan_timeout_s": 30.0, "balanced_scores": False, "on_waypoint_failure": "next"}
+    (tmp_path / "settings.json").write_text(json.dumps(settings))
+    assert "replan_outside_mm=0.0" in check_resumable(tmp_path, {**settings, "replan_outside_mm": 10.0}, {})
+    assert check_resumable(tmp_path, {**settings, "replan_outside_mm": 0.0}, {}) is None
+    (tmp_path / "settings.json").write_text(json.dumps({**settings, "replan_outside_mm": 10.0}))
+    assert "replan_outside_mm=10.0" in check_resumable(tmp_path, settings, {})
+
+
 @pytest.mark.slow
 def test_a_planner_trial_replans_from_where_the_object_is(monkeypatch):
     """Closed loop in the evaluation: a planned waypoint out of the hand's reach fails, the

@@ -97,6 +97,10 @@ def add_arguments(e: argparse.ArgumentParser) -> None:
     e.add_argument("--max-replans", type=int, default=2,
                    help="planner conditions: re-plan from the current pose when a waypoint is not reached, at most this "
                         "many times per trial, as the controller service does (default: %(default)s; 0: open loop)")
+    e.add_argument("--replan-outside-mm", type=float, default=ExecutionConfig.replan_outside_m * 1000,
+                   help="re-plan also when the object has left the workspace box by up to this much: from the nearest "
+                        "pose inside the box, driven to first, as the controller service does (default: %(default)s mm; "
+                        "0: only from inside the box, the behaviour before it existed)")
     e.add_argument("--processes", type=int, default=2)
     e.add_argument("--record", action=argparse.BooleanOptionalAction, default=True, help="Rerun recordings of pair 0 (default: on)")
     e.add_argument("--quick", action="store_true", help="CI size: cube and prism_w_handle, 1 pair, 1 repeat, 150 steps")
@@ -120,7 +124,7 @@ def cmd_eval(args: argparse.Namespace) -> int:
     out.mkdir(parents=True, exist_ok=True)
     settings = {k: getattr(args, k) for k in ("objects", "conditions", "pairs", "repeats", "steps_per_waypoint",
                                               "plan_timeout_s", "seed", "quick", "balanced_scores",
-                                              "on_waypoint_failure", "max_replans")}
+                                              "on_waypoint_failure", "max_replans", "replan_outside_mm")}
     args.randomisation = NOMINAL if getattr(args, "nominal", False) else Randomisation()
     args.final_approach = FinalApproach(enabled=getattr(args, "final_approach", True))
     settings["randomisation"] = args.randomisation.to_dict()

@@ -48,7 +48,8 @@ def run_trial(job: dict) -> dict:
         margin = {"reach_margin": TRACKED_REACH_MARGIN} if randomisation.tracked else {}
         cfg = ControllerConfig(**{**margin, **job.get("controller", {}), "max_steps": job["steps_per_waypoint"]})
         replan = job.get("replan") if job["condition"] != "c3" else None
-        execution = ExecutionConfig(job["on_waypoint_failure"], max_replans=replan["max_replans"] if replan else 0)
+        execution = ExecutionConfig(job["on_waypoint_failure"], max_replans=replan["max_replans"] if replan else 0,
+                                    replan_outside_m=replan.get("outside_mm", 0.0) / 1000 if replan else 0.0)
         planner = _replanner(job["object"], goal, replan, seed=p.seed) if replan and replan["max_replans"] else None
         run = WaypointPolicy(wps, cfg, execution=execution, object_name=job["object"], planner=planner)
         tracked = TrackedPoseModel.of(randomisation, sim.control_period_s, p.seed)
@@ -93,7 +94,7 @@ def _replanner(obj: str, goal: Pose, replan: dict, seed: int):
         from rg_planner.core import plan
         from rg_planner.core.feasible import feasibility_for
 
-        if not hand.in_workspace(pose.position):
+        if not hand.in_workspace(pose.position):  # the run gives a start inside the box
             return None
         if _PLANNER.get("loaded") != (replan["model"], replan["balanced_scores"]):
             _init_planner(replan["model"], replan["balanced_scores"])
@@ -122,6 +123,7 @@ def trial_job(t: Trial, pairs_by_obj: dict, plans: dict, args: argparse.Namespac
             "controller": dict(getattr(args, "controller_overrides", None) or {}), "keep_trajectory": keep_trajectory,
             "replan": None if t.condition == "c3" else {
                 "max_replans": int(getattr(args, "max_replans", 0)), "model": p.get("model"),
+                "outside_mm": float(getattr(args, "replan_outside_mm", 0.0)),
                 "balanced_scores": bool(getattr(args, "balanced_scores", False)), "timeout_s": float(getattr(args, "plan_timeout_s", 30.0)),
                 "planner_overrides": dict(getattr(args, "planner_overrides", None) or {})}}
 

@@ -96,7 +96,8 @@ def main(argv: list[str] | None = None) -> int:
                               on_waypoint_failure=settings.get("on_waypoint_failure", "next"),
                               randomisation=Randomisation.from_dict(settings["randomisation"]) if "randomisation" in settings else NOMINAL,
                               final_approach=FinalApproach(**settings.get("final_approach", {"enabled": False})),
-                              max_replans=settings.get("max_replans", 0), plan_timeout_s=settings.get("plan_timeout_s", 30.0),
+                              max_replans=settings.get("max_replans", 0),
+                              replan_outside_mm=settings.get("replan_outside_mm", 0.0), plan_timeout_s=settings.get("plan_timeout_s", 30.0),
                               balanced_scores=settings.get("balanced_scores", False))
     rows = []
     for obj in [o for o in a.objects.split(",") if o]:

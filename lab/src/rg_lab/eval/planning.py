@@ -48,6 +48,10 @@ def check_resumable(out: Path, settings: dict, plans: dict) -> str | None:
         for k in ("controller_overrides", "planner_overrides"):  # absent: none
             if (old.get(k) or {}) != (settings.get(k) or {}):
                 return f"{path} was made with {k}={old.get(k) or {}!r}, this run has {settings.get(k) or {}!r}"
+        # folders from before the option existed re-planned only from inside the workspace box
+        if old.get("replan_outside_mm", 0.0) != settings.get("replan_outside_mm", 0.0):
+            return (f"{path} was made with replan_outside_mm={old.get('replan_outside_mm', 0.0)!r}, "
+                    f"this run has {settings.get('replan_outside_mm', 0.0)!r}")
         # folders from before the option existed stopped at the first unreached waypoint
         if old.get("on_waypoint_failure", "stop") != settings["on_waypoint_failure"]:
             return (f"{path} was made with on_waypoint_failure={old.get('on_waypoint_failure', 'stop')!r}, "

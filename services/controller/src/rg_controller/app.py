@@ -142,6 +142,9 @@ def add_args(p: argparse.ArgumentParser) -> None:
     p.add_argument("--max-replans", type=int, default=ServiceConfig.max_replans,
                    help="with the planner: re-plan from the current pose when a waypoint is not reached, at most "
                         "this many times per request (default: %(default)s; 0: never)")
+    p.add_argument("--replan-outside-mm", type=float, default=ExecutionConfig.replan_outside_m * 1000,
+                   help="re-plan also when the object has left the workspace box by up to this much: from the "
+                        "nearest pose inside the box, driven to first (default: %(default)s mm; 0: only from inside)")
     p.add_argument("--feasibility-check", action=argparse.BooleanOptionalAction, default=ServiceConfig.check_feasibility,
                    help="refuse goals the hand could not hold (reply_err infeasible_pose; default: on)")
     p.add_argument("--plan-timeout-s", type=float, default=ServiceConfig.plan_timeout_s,
@@ -151,7 +154,8 @@ def add_args(p: argparse.ArgumentParser) -> None:
 def service_config_from_args(args: argparse.Namespace) -> ServiceConfig:
     return ServiceConfig(deadline_s=args.deadline_s, pose_deadline_s=args.pose_deadline_s,
                          plan_timeout_s=args.plan_timeout_s, max_steps_per_waypoint=args.max_steps_per_waypoint,
-                         execution=ExecutionConfig(WaypointFailure(args.on_waypoint_failure)),
+                         execution=ExecutionConfig(WaypointFailure(args.on_waypoint_failure),
+                                                   replan_outside_m=args.replan_outside_mm / 1000),
                          straight_without_plan=args.straight_without_plan, check_feasibility=args.feasibility_check,
                          max_replans=args.max_replans, reach_margin=args.reach_margin)
 
@@ -460,8 +464,9 @@ class ControllerApp:
         self._progress("replanning", failed.index + 1, len(run.waypoints), run.waypoints[failed.index], pose,
                        run.total_steps, failed.termination.value)
         plan = None
-        if object_name and time.monotonic() < deadline and hand.in_workspace(pose.position):
-            plan = self._ask_plan(object_name, pose, goal)
+        start = run.plan_start(pose)  # the pose, or the nearest pose inside the workspace box
+        if object_name and time.monotonic() < deadline and start is not None:
+            plan = self._ask_plan(object_name, start, goal)
         if plan is not None and plan.found:
             path = tuple(plan.waypoints[1:-1]) + (goal,)
             self.node.log_event("info", f"re-planned from the current pose after {failed.termination.value}: "
@@ -469,7 +474,7 @@ class ControllerApp:
             run.replan(path)
         else:
             self.node.log_event("info", f"no new path after {failed.termination.value}: "
-                                        f"{'planner unavailable' if plan is None else 'no plan found'}")
+                                        f"{'object too far outside the workspace' if start is None else 'planner unavailable' if plan is None else 'no plan found'}")
             run.replan(None)
             end = run.outcomes[-1]
             if end.next_index is not None:  # passed, as without re-planning

@@ -71,8 +71,10 @@ class WaypointPolicy:
     def __init__(self, waypoints: tuple[Pose, ...], config: ControllerConfig = ControllerConfig(),
                  use_contact_forces: bool = True, execution: ExecutionConfig = ExecutionConfig(),
                  object_name: str | None = None, planner=None) -> None:
-        """``planner(pose) -> tuple[Pose, ...] | None``: a new path from ``pose`` to the goal
-        (without ``pose``, the goal last) when the run re-plans (``execution.max_replans``)."""
+        """``planner(start) -> tuple[Pose, ...] | None``: a new path from ``start`` to the goal
+        (without ``start``, the goal last) when the run re-plans (``execution.max_replans``);
+        ``start`` is the object's pose, or the nearest pose inside the workspace box
+        (``WaypointRun.plan_start``)."""
         self.run = WaypointRun(tuple(waypoints), config, execution, shape=object_shape(object_name) if object_name else None)
         self.use_contact_forces = use_contact_forces
         self.planner = planner
@@ -103,6 +105,7 @@ class WaypointPolicy:
         args = (obs.joint_positions, pose, np.asarray(obs.targets, dtype=float), contact_lost_flags(obs, self.use_contact_forces))
         out = self.run.step(*args)
         if out.needs_plan:
-            self.run.replan(self.planner(pose) if self.planner is not None else None)
+            start = self.run.plan_start(pose)
+            self.run.replan(self.planner(start) if self.planner is not None and start is not None else None)
             out = self.run.step(*args)
         return out.targets

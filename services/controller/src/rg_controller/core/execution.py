@@ -15,17 +15,27 @@ when it ends, :func:`next_waypoint` says where to go next:
 The goal's own episode decides success; the executor never retries a waypoint (a stuck episode
 would stall again from the same place).
 
+Re-planning (``max_replans``) asks the planner for a path from where the object is. A failed
+episode usually ends with the object just outside the workspace box the planner samples in
+(of the 45 failed planner trials of the ablation that never re-planned, 41 ended outside it,
+most by under 10 mm): :meth:`WaypointRun.plan_start` then gives the planner the nearest pose
+inside the box (same orientation) and the new path starts with that pose, a short shift back
+into the box; beyond ``replan_outside_m`` the object has left the hand's reach and no plan is
+asked for.
+
 Kept outside :class:`~rg_controller.core.config.ControllerConfig` on purpose: that config names
 the controller version recorded with the reachability data, which execution does not change.
 """
 
 from __future__ import annotations
 
+import math
 from dataclasses import dataclass, field
 from enum import Enum
 
 import numpy as np
 
+from rg_common import hand
 from rg_common.contact_geometry import BoxShape
 from rg_common.geometry import Pose
 
@@ -52,11 +62,32 @@ class ExecutionConfig:
     the object slipped (dropped), ask for a new path from the current pose, at most this many
     times per run (0: never; the caller must be able to plan, see :meth:`WaypointRun.replan`).
     Without a new path the rules above apply."""
+    replan_outside_m: float = 0.010
+    """How far outside the workspace box (largest axis) the object may be for a re-plan: the
+    planner starts from the nearest pose inside the box and the path first drives there
+    (:meth:`WaypointRun.plan_start`); 0: only from inside the box."""
 
     def __post_init__(self) -> None:
         object.__setattr__(self, "on_waypoint_failure", WaypointFailure(self.on_waypoint_failure))
         if not (isinstance(self.max_replans, int) and self.max_replans >= 0):
             raise ValueError(f"max_replans must be an int >= 0, got {self.max_replans!r}")
+        if not (math.isfinite(self.replan_outside_m) and self.replan_outside_m >= 0):
+            raise ValueError(f"replan_outside_m must be finite and >= 0, got {self.replan_outside_m!r}")
+
+
+def replan_start(pose: Pose, outside_m: float) -> Pose | None:
+    """Where a re-plan starts from the object's ``pose``: the pose itself inside the workspace
+    box; outside it by at most ``outside_m`` on every axis, the nearest pose inside the box with
+    the same orientation; farther (or non-finite), None."""
+    p = np.asarray(pose.position, dtype=float)
+    if not np.all(np.isfinite(p)) or not np.all(np.isfinite(pose.quat)):
+        return None
+    half = np.asarray(hand.WORKSPACE_HALF_EXTENT_M)
+    if np.any(np.abs(p) > half + outside_m):
+        return None
+    if hand.in_workspace(p):
+        return pose
+    return Pose.of(np.clip(p, -half, half), pose.quat)
 
 
 def next_waypoint(config: ExecutionConfig, index: int, count: int, termination: Termination) -> int | None:
@@ -147,6 +178,7 @@ class WaypointRun:
     replans: int = 0
     awaiting_plan: bool = False
     _episode_steps: int = 0
+    _recentre: Pose | None = None
 
     def __post_init__(self) -> None:
         self.waypoints = tuple(self.waypoints)
@@ -203,15 +235,30 @@ class WaypointRun:
         self.termination, self.index, self.state, self._episode_steps = termination, None, None, 0
         return end
 
+    def plan_start(self, pose: Pose) -> Pose | None:
+        """While the run waits for a plan: the start the planner should plan from, given the
+        object's current ``pose`` (:func:`replan_start`: the pose itself, or the nearest pose
+        inside the workspace box, which :meth:`replan` then drives to first); None: do not plan
+        (the object is too far outside the box), answer :meth:`replan` with None."""
+        if not self.awaiting_plan:
+            raise RuntimeError("the run is not waiting for a plan")
+        start = replan_start(pose, self.execution.replan_outside_m)
+        self._recentre = None if start is None or start is pose else start
+        return start
+
     def replan(self, path: tuple[Pose, ...] | None) -> None:
-        """Answer a ``needs_plan``: ``path`` (the new waypoints from the current pose, the goal
-        last, without the current pose) replaces the waypoints not yet driven; None (no path
-        found, no planner) goes on by the rules of :func:`next_waypoint`."""
+        """Answer a ``needs_plan``: ``path`` (the new waypoints from the start
+        :meth:`plan_start` gave, the goal last, without that start) replaces the waypoints not
+        yet driven, after the shift back into the box when the start was moved there; None (no
+        path found, no planner) goes on by the rules of :func:`next_waypoint`."""
         if not self.awaiting_plan or self.index is None:
             raise RuntimeError("the run is not waiting for a plan")
         self.awaiting_plan = False
+        recentre, self._recentre = self._recentre, None
         failed = self.outcomes[-1]
         if path:
+            if recentre is not None:
+                path = (recentre,) + tuple(path)
             self.replans += 1
             self.waypoints = self.waypoints[:self.index + 1] + tuple(path)
             self.outcomes[-1] = EpisodeEnd(failed.index, failed.termination, failed.steps, self.index + 1, replan=True)
