@@ -17,8 +17,8 @@ would stall again from the same place).
 
 Re-planning (``max_replans``) asks the planner for a path from where the object is. A failed
 episode usually ends with the object just outside the workspace box the planner samples in
-(of the 45 failed planner trials of the ablation that never re-planned, 41 ended outside it,
-most by under 10 mm): :meth:`WaypointRun.plan_start` then gives the planner the nearest pose
+(of the 41 failed planner trials of an ablation run that asked for a plan and never got one,
+39 had the object outside it, most by under 10 mm): :meth:`WaypointRun.plan_start` then gives the planner the nearest pose
 inside the box (same orientation) and the new path starts with that pose, a short shift back
 into the box; beyond ``replan_outside_m`` the object has left the hand's reach and no plan is
 asked for.
