@@ -270,6 +270,39 @@ def test_card_flags_models_trained_on_another_controllers_labels():
     assert lines and lines[0].startswith("**Stale: cube.**")
 
 
+def test_the_shipped_models_were_labelled_by_the_installed_controller():
+    """A changed ControllerConfig default (or a new field that is not listed as version-neutral
+    at its off value) makes every shipped model stale: this catches it where it is made."""
+    import json
+    from pathlib import Path
+
+    from rg_lab.data.datagen import controller_version
+
+    models = Path(__file__).resolve().parents[2] / "services" / "planner" / "src" / "rg_planner" / "models"
+    now = controller_version()
+    for name in ("cube", "cube_w_opening", "mug", "rectangular", "unified"):
+        recorded = json.loads((models / f"{name}.json").read_text())["data"]["controller_versions"]
+        assert recorded == [now], f"{name}: trained on labels of another controller ({recorded[0][:200]} ...)"
+
+
+def test_an_option_listed_version_neutral_leaves_the_version_unchanged_only_while_off(monkeypatch):
+    from dataclasses import replace
+
+    from rg_controller.core import ControllerConfig
+    from rg_controller.core import config as config_mod
+    from rg_lab.data.datagen import controller_version
+
+    default = ControllerConfig()
+    before = controller_version(default)
+    assert '"contact_loss_steps": 1' in before  # an option that is off (1 = no hysteresis)
+    monkeypatch.setattr(config_mod, "VERSION_NEUTRAL_OFF", {"contact_loss_steps": 1})
+    assert '"contact_loss_steps"' not in controller_version(default)  # off: left out
+    on = controller_version(replace(default, contact_loss_steps=5))
+    assert '"contact_loss_steps": 5' in on and on != controller_version(default)  # on: part of the version
+    monkeypatch.setattr(config_mod, "VERSION_NEUTRAL_OFF", {})
+    assert controller_version(default) == before
+
+
 def test_card_flags_models_whose_objects_changed_shape_since_labelling():
     from rg_common.object_geometry import geometry_digest
     from rg_lab.train.card import geometry_stale, geometry_stale_lines

@@ -171,13 +171,18 @@ def _geometry_digest(name: str) -> str:
         return "unknown"
 
 
-def controller_version() -> str:
+def controller_version(config: Any = None) -> str:
+    """The controller a label describes: the package version and the behaviour-defining fields
+    of ``config`` (default: the installed defaults; options that are off and listed in
+    ``rg_controller.core.config.VERSION_NEUTRAL_OFF`` are left out, so adding one does not make
+    the data stale)."""
     try:
         from importlib.metadata import version
 
         from rg_controller.core import ControllerConfig
+        from rg_controller.core.config import behaviour_fields
 
-        cfg = asdict(ControllerConfig())
+        cfg = behaviour_fields(config if config is not None else ControllerConfig())
         return f"rg-controller {version('rg-controller')} aim-and-roll " + json.dumps(cfg, sort_keys=True, default=str)
     except Exception as exc:  # noqa: BLE001 - recorded, not fatal for a fake runner
         return f"unknown ({type(exc).__name__})"

@@ -30,6 +30,25 @@ _ROLLER_PER_PHYSICS_STEP_RAD = math.radians(0.2)
 _PALM_PER_PHYSICS_STEP_M = 0.0002
 
 
+VERSION_NEUTRAL_OFF: dict[str, object] = {}
+"""Options added after the shipped reachability data were labelled, each with the value that
+leaves the controller as it was (its *off* value): :func:`behaviour_fields` leaves such a field
+out while it has that value. The reachability labels describe the controller, and the version
+recorded with them (``rg_lab.data.datagen.controller_version``) is built from the config's
+fields; without this list, adding any field, even one that is off, would mark every dataset
+and model stale. An option whose default is *on* changes the controller and must not be
+listed. Empty: every field of today's config is part of the version the shipped data carry."""
+
+
+def behaviour_fields(config: "ControllerConfig") -> dict[str, object]:
+    """The config's fields that define the controller's behaviour: all of them, except options
+    of :data:`VERSION_NEUTRAL_OFF` at their off value."""
+    from dataclasses import asdict
+
+    return {k: v for k, v in asdict(config).items()
+            if not (k in VERSION_NEUTRAL_OFF and v == VERSION_NEUTRAL_OFF[k])}
+
+
 @dataclass(frozen=True)
 class ControllerConfig:
     # ------------------------------------------------------------ timing
