@@ -17,7 +17,7 @@ tighter of the two applies.
 from __future__ import annotations
 
 import math
-from dataclasses import dataclass, replace
+from dataclasses import asdict, dataclass, replace
 
 from rg_common.hand import ROLLER_RADIUS_M
 
@@ -43,8 +43,6 @@ listed. Empty: every field of today's config is part of the version the shipped 
 def behaviour_fields(config: "ControllerConfig") -> dict[str, object]:
     """The config's fields that define the controller's behaviour: all of them, except options
     of :data:`VERSION_NEUTRAL_OFF` at their off value."""
-    from dataclasses import asdict
-
     return {k: v for k, v in asdict(config).items()
             if not (k in VERSION_NEUTRAL_OFF and v == VERSION_NEUTRAL_OFF[k])}
 

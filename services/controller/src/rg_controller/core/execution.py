@@ -82,11 +82,11 @@ def replan_start(pose: Pose, outside_m: float) -> Pose | None:
     p = np.asarray(pose.position, dtype=float)
     if not np.all(np.isfinite(p)) or not np.all(np.isfinite(pose.quat)):
         return None
-    half = np.asarray(hand.WORKSPACE_HALF_EXTENT_M)
-    if np.any(np.abs(p) > half + outside_m):
+    if not hand.in_workspace(p, margin_m=outside_m):
         return None
     if hand.in_workspace(p):
         return pose
+    half = np.asarray(hand.WORKSPACE_HALF_EXTENT_M)
     return Pose.of(np.clip(p, -half, half), pose.quat)
 
 
