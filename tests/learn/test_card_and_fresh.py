@@ -270,6 +270,35 @@ def test_card_flags_models_trained_on_another_controllers_labels():
     assert lines and lines[0].startswith("**Stale: cube.**")
 
 
+def test_card_flags_models_trained_with_another_grasp_force():
+    from rg_lab.data.datagen import GRASP_FORCE_KEY, physics_matches, sim_physics
+    from rg_lab.train.card import stale_lines
+
+    now = sim_physics()
+    assert physics_matches(now, now)
+    other = {**now, GRASP_FORCE_KEY: now[GRASP_FORCE_KEY] + 1.0}
+    assert not physics_matches(other, now)
+    unrecorded = {k: v for k, v in now.items() if k != GRASP_FORCE_KEY}  # data from before the key: 2 N
+    assert physics_matches(unrecorded, {**now, GRASP_FORCE_KEY: 2.0})
+    assert not physics_matches(unrecorded, {**now, GRASP_FORCE_KEY: 4.0})
+    sides = {"cube": {"data": {"physics": [json.dumps(other)]}}, "mug": {"data": {"physics": [json.dumps(now)]}}}
+    lines = stale_lines(sides)
+    assert lines and lines[0].startswith("**Stale: cube.**") and "physics" in lines[0]
+
+
+def test_the_shipped_models_were_simulated_with_the_installed_physics():
+    """The grasp force (or the time step) changed without relabelling makes every label stale."""
+    from pathlib import Path
+
+    from rg_lab.data.datagen import physics_matches, sim_physics
+
+    models = Path(__file__).resolve().parents[2] / "services" / "planner" / "src" / "rg_planner" / "models"
+    now = sim_physics()
+    for name in ("cube", "cube_w_opening", "mug", "rectangular", "unified"):
+        for text in json.loads((models / f"{name}.json").read_text())["data"]["physics"]:
+            assert physics_matches(json.loads(text), now), f"{name}: labels simulated with {text}, installed {now}"
+
+
 def test_the_shipped_models_were_labelled_by_the_installed_controller():
     """A changed ControllerConfig default (or a new field that is not listed as version-neutral
     at its off value) makes every shipped model stale: this catches it where it is made."""

@@ -12,6 +12,7 @@ from collections.abc import Sequence
 
 COMMANDS: dict[str, tuple[str, str]] = {
     "datagen": ("rg_lab.data.datagen", "reachability data: controller episodes in the sim -> labelled shards"),
+    "relabel": ("rg_lab.data.relabel", "the same pairs simulated again with the installed controller and physics"),
     "stats": ("rg_lab.data.stats", "what a dataset folder holds (pairs, positive rates per object)"),
     "repeatability": ("rg_lab.data.repeatability", "how often a label repeats when the same pair is re-run"),
     "train": ("rg_lab.train.train", "train one reachability classifier"),

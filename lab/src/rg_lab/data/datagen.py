@@ -188,12 +188,30 @@ def controller_version(config: Any = None) -> str:
         return f"unknown ({type(exc).__name__})"
 
 
+GRASP_FORCE_KEY = "grasp_finger_force_n"
+"""``physics`` key of the reset's holding force per revolute finger (N); data from before it was
+recorded were made with ``GRASP_FORCE_UNRECORDED_N``."""
+GRASP_FORCE_UNRECORDED_N = 2.0
+
+
+def physics_matches(recorded: dict[str, Any], now: dict[str, Any] | None = None) -> bool:
+    """Whether labels simulated with ``recorded`` physics describe the installed sim (``now``):
+    the same settings, a missing grasp force counting as the 2 N of the data made before it was
+    recorded."""
+    now = now if now is not None else sim_physics()
+    full = {GRASP_FORCE_KEY: GRASP_FORCE_UNRECORDED_N, **recorded}
+    return all(full.get(k) == v for k, v in now.items())
+
+
 def sim_physics() -> dict[str, Any]:
+    """The simulation settings a label depends on (recorded in every shard's metadata)."""
     try:
         from rg_sim.mjcf import CONTROL_PERIOD_S, DEFAULT_TIMESTEP_S
+        from rg_sim.sim import GraspConfig
 
         return {"timestep_s": DEFAULT_TIMESTEP_S, "substeps": round(CONTROL_PERIOD_S / DEFAULT_TIMESTEP_S),
-                "control_period_s": CONTROL_PERIOD_S, "engine": _mujoco_version()}
+                "control_period_s": CONTROL_PERIOD_S, "engine": _mujoco_version(),
+                GRASP_FORCE_KEY: GraspConfig().finger_force_n}
     except Exception as exc:  # noqa: BLE001
         return {"timestep_s": None, "substeps": None, "error": f"{type(exc).__name__}: {exc}"}
 

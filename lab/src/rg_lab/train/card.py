@@ -351,18 +351,24 @@ def _summary(names: list[str], sides: dict[str, dict | None], folder: Path) -> t
 def stale_lines(sides: dict[str, dict]) -> list[str]:
     """A warning when the models' training data were labelled by another controller than the
     installed one (the labels describe the controller: such models are stale)."""
-    from rg_lab.data.datagen import controller_version
+    from rg_lab.data.datagen import controller_version, physics_matches, sim_physics
 
-    now = controller_version()
-    stale = sorted(n for n, d in sides.items()
-                   if any(v != now for v in ((d or {}).get("data") or {}).get("controller_versions") or []))
-    if not stale:
-        return []
-    return [f"**Stale: {', '.join(stale)}.** Their training pairs were labelled by another controller version than the "
-            "installed one (the aim-and-roll controller changed in issue 13: contact geometry from the object's shape, "
-            "contact-point IK; `docs/manipulation.md`). Reachability labels describe the controller, so these scores "
-            "describe the old one until the data are regenerated (`rg lab datagen`) and the models retrained "
-            "(`rg lab train-all`).", ""]
+    now, physics = controller_version(), sim_physics()
+    data = {n: (d or {}).get("data") or {} for n, d in sides.items()}
+    stale = sorted(n for n, d in data.items() if any(v != now for v in d.get("controller_versions") or []))
+    other_physics = sorted(n for n, d in data.items()
+                           if any(not physics_matches(json.loads(p), physics) for p in d.get("physics") or []))
+    out = []
+    if stale:
+        out += [f"**Stale: {', '.join(stale)}.** Their training pairs were labelled by another controller version than "
+                "the installed one (`docs/manipulation.md`). Reachability labels describe the controller, so these "
+                "scores describe the old one until the data are relabelled (`rg lab relabel`) and the models "
+                "retrained (`rg lab train-all`).", ""]
+    if other_physics:
+        out += [f"**Stale: {', '.join(other_physics)}.** Their training pairs were simulated with other physics than "
+                f"the installed sim's ({json.dumps(physics, sort_keys=True)}; the grasp force included): relabel "
+                "(`rg lab relabel`) and retrain (`rg lab train-all`).", ""]
+    return out
 
 
 def geometry_stale(side: dict | None) -> list[str]:
