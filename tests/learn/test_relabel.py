@@ -3,6 +3,7 @@ resume; the source untouched."""
 
 from __future__ import annotations
 
+import json
 import math
 
 import numpy as np
@@ -99,3 +100,18 @@ def test_refuses_to_write_into_the_source(tmp_path):
     with pytest.raises(ValueError, match="another folder"):
         relabel(src, src, runner=ThresholdRunner(30.0), progress=False, log=lambda s: None, physics=PHYSICS,
                 ctl_version="x")
+
+
+def test_stats_report_what_the_relabel_changed(tmp_path):
+    from rg_lab.data.stats import dataset_stats, markdown
+
+    src = _source(tmp_path)
+    old = read_dataset(src).table
+    assert dataset_stats(read_dataset(src))["total"]["relabelled"] is None
+    total = relabel(src, tmp_path / "new", runner=ThresholdRunner(30.0), progress=False, log=lambda s: None,
+                    physics={**PHYSICS, "grasp_finger_force_n": 4.0}, ctl_version="new")
+    rel = dataset_stats(read_dataset(tmp_path / "new"))["total"]["relabelled"]
+    assert rel["rows"] == rel["kept"] == len(old) and rel["positives_before"] == int(old.label.sum())
+    assert rel["labels_changed"] == total["changed"] > 0 and rel["from_physics"] == [json.dumps(PHYSICS, sort_keys=True)]
+    text = markdown(dataset_stats(read_dataset(tmp_path / "new")), "new")
+    assert f"{total['changed']:,} labels changed" in text

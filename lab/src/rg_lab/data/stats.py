@@ -74,6 +74,19 @@ def kind_stats(ds: Dataset) -> dict[str, dict[str, dict[str, int]]]:
     return out
 
 
+def relabel_stats(ds: Dataset) -> dict[str, Any] | None:
+    """What ``rg lab relabel`` changed (None when no shard was relabelled): shards, rows run again,
+    rows kept (grasped), reached before and after, labels that changed."""
+    rel = [m.extra["relabelled_from"] for m in ds.metas if isinstance(m.extra.get("relabelled_from"), dict)]
+    if not rel:
+        return None
+    kept = sum(n for m, n in zip(ds.metas, ds.shard_rows) if isinstance(m.extra.get("relabelled_from"), dict))
+    return {"shards": len(rel), "rows": sum(int(r.get("rows", 0)) for r in rel), "kept": kept,
+            "positives_before": sum(int(r.get("positives_before", 0)) for r in rel),
+            "labels_changed": sum(int(r.get("labels_changed", 0)) for r in rel),
+            "from_physics": sorted({json.dumps(r.get("physics"), sort_keys=True) for r in rel})}
+
+
 def dataset_stats(ds: Dataset) -> dict[str, Any]:
     per = {o: object_stats(ds, o) for o in ds.objects}
     t = ds.table
@@ -88,12 +101,21 @@ def dataset_stats(ds: Dataset) -> dict[str, Any]:
         "generator_seeds": sorted({int(m.generator_seed) for m in ds.metas}),
         "controller_versions": len({m.controller_version for m in ds.metas}),
         "physics": sorted({json.dumps(m.physics, sort_keys=True) for m in ds.metas}),
+        "relabelled": relabel_stats(ds),
     }
     return {"objects": per, "total": total, "by_kind": kind_stats(ds)}
 
 
 def _pct(x: float) -> str:
     return "n/a" if not np.isfinite(x) else f"{100 * x:.1f} %"
+
+
+def _relabel_lines(rel: dict[str, Any] | None) -> list[str]:
+    if not rel:
+        return []
+    return [f"Relabelled (`rg lab relabel`): {rel['shards']} shards' {rel['rows']:,} pairs simulated again, "
+            f"{rel['kept']:,} grasped; {rel['positives_before']:,} reached before, {rel['labels_changed']:,} labels "
+            f"changed; the pairs were first simulated with physics {', '.join(rel['from_physics'])}.", ""]
 
 
 def markdown(stats: dict[str, Any], folder: str) -> str:
@@ -107,6 +129,7 @@ def markdown(stats: dict[str, Any], folder: str) -> str:
         f"({tot['sim_wall_s'] / 3600:.1f} h of simulation wall time); generator seeds {tot['generator_seeds']}; "
         f"physics {', '.join(tot['physics'])}.",
         "",
+        *_relabel_lines(tot.get("relabelled")),
         "| object | pairs | sampled (reached) | positive rate before rebalancing | rebalanced (reached) | "
         "near-positive rate | positive rate after rebalancing | grasp failures / episodes | sampled: how episodes ended |",
         "|---|---|---|---|---|---|---|---|---|",
