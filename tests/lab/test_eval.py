@@ -150,6 +150,25 @@ def test_trials_run_with_another_replan_rule_are_not_resumed(tmp_path):
     assert "replan_outside_mm=10.0" in check_resumable(tmp_path, settings, {})
 
 
+def test_trials_simulated_with_another_grasp_force_are_not_resumed(tmp_path):
+    """A folder from before the physics were recorded was made with the 2 N grasp."""
+    import json
+
+    from rg_lab.data.datagen import GRASP_FORCE_KEY, sim_physics
+    from rg_lab.eval.planning import check_resumable
+
+    settings = {"pairs": 5, "repeats": 5, "steps_per_waypoint": 600, "seed": 0, "quick": False,
+                "plan_timeout_s": 30.0, "balanced_scores": False, "on_waypoint_failure": "next"}
+    now = sim_physics()
+    at = lambda force: {**now, GRASP_FORCE_KEY: force}  # noqa: E731
+    (tmp_path / "settings.json").write_text(json.dumps(settings))  # no physics recorded: 2 N
+    assert "physics" in check_resumable(tmp_path, {**settings, "physics": at(4.0)}, {})
+    assert check_resumable(tmp_path, {**settings, "physics": at(2.0)}, {}) is None
+    (tmp_path / "settings.json").write_text(json.dumps({**settings, "physics": at(4.0)}))
+    assert check_resumable(tmp_path, {**settings, "physics": at(4.0)}, {}) is None
+    assert "physics" in check_resumable(tmp_path, {**settings, "physics": at(3.0)}, {})
+
+
 @pytest.mark.slow
 def test_a_planner_trial_replans_from_where_the_object_is(monkeypatch):
     """Closed loop in the evaluation: a planned waypoint out of the hand's reach fails, the

@@ -133,9 +133,11 @@ def main(argv: list[str] | None = None) -> int:
     args.randomisation = NOMINAL if args.nominal else Randomisation()
     args.final_approach = FinalApproach(enabled=args.final_approach)
     args.controller_overrides = parse_overrides(args.set)
+    from rg_lab.data.datagen import sim_physics
+
     settings = {"objects": objects, "pairs_per_object": args.pairs, "steps": args.steps, "seed": args.seed,
                 "randomisation": args.randomisation.to_dict(), "final_approach": asdict(args.final_approach),
-                "controller_overrides": args.controller_overrides}
+                "controller_overrides": args.controller_overrides, "physics": sim_physics()}
     out = Path(args.out)
     out.mkdir(parents=True, exist_ok=True)
     settings_path, rows_path = out / "settings.json", out / "baseline.jsonl"

@@ -127,6 +127,9 @@ def cmd_eval(args: argparse.Namespace) -> int:
                                               "on_waypoint_failure", "max_replans", "replan_outside_mm")}
     args.randomisation = NOMINAL if getattr(args, "nominal", False) else Randomisation()
     args.final_approach = FinalApproach(enabled=getattr(args, "final_approach", True))
+    from rg_lab.data.datagen import sim_physics
+
+    settings["physics"] = sim_physics()  # the grasp force included
     settings["randomisation"] = args.randomisation.to_dict()
     settings["final_approach"] = asdict(args.final_approach)
     from .primitive_steps import parse_overrides

@@ -45,6 +45,12 @@ def check_resumable(out: Path, settings: dict, plans: dict) -> str | None:
                   "max_replans"):
             if k in settings and old.get(k) != settings[k]:
                 return f"{path} was made with {k}={old[k]!r}, this run has {settings[k]!r}"
+        if "physics" in settings:  # folders from before it was recorded: the same step, the 2 N grasp
+            from rg_lab.data.datagen import GRASP_FORCE_KEY, physics_matches
+
+            recorded = old.get("physics") or {k: v for k, v in settings["physics"].items() if k != GRASP_FORCE_KEY}
+            if not physics_matches(recorded, settings["physics"]):
+                return f"{path} was made with physics {recorded!r}, this run has {settings['physics']!r}"
         for k in ("controller_overrides", "planner_overrides"):  # absent: none
             if (old.get(k) or {}) != (settings.get(k) or {}):
                 return f"{path} was made with {k}={old.get(k) or {}!r}, this run has {settings.get(k) or {}!r}"

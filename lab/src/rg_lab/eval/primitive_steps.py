@@ -237,10 +237,12 @@ def main(argv: list[str] | None = None) -> int:
         return 2
     overrides = parse_overrides(args.set)
     rot_rad, trans_m = math.radians(args.rot_deg), 1e-3 * args.trans_mm
+    from rg_lab.data.datagen import sim_physics
+
     out = Path(args.out)
     out.mkdir(parents=True, exist_ok=True)
     settings = {"starts": args.starts, "seed": args.seed, "rot_deg": args.rot_deg, "trans_mm": args.trans_mm,
-                "overrides": overrides, "controller": config_digest(ControllerConfig(**overrides))}
+                "overrides": overrides, "controller": config_digest(ControllerConfig(**overrides)), "physics": sim_physics()}
     spath = out / "settings.json"
     if spath.exists():
         old = json.loads(spath.read_text())
