@@ -260,28 +260,39 @@ def _episode_seeds(cfg: DatagenConfig, shard_index: int, n: int) -> np.ndarray:
     return episode_ids(shard_index, n)
 
 
+def outcome_table(object_name: str, outcomes: Sequence[Outcome], goals: np.ndarray, requested_starts: np.ndarray, *,
+                  seeds: np.ndarray, episode_ids: np.ndarray, parent_episode: np.ndarray | None,
+                  source: str | np.ndarray) -> PairTable:
+    """The rows of the controller outcomes among ``outcomes`` (grasp failures left out); the
+    per-episode arrays (``goals``, ``seeds``, ...) are in episode order, one entry per outcome."""
+    keep = np.array([o.ok for o in outcomes], dtype=bool).reshape(-1)
+    kept = [o for o in outcomes if o.ok]
+    return PairTable.build(
+        object_name,
+        np.array([o.start for o in kept]).reshape(-1, 7),
+        np.asarray(goals)[keep],
+        np.array([o.label for o in kept], dtype=np.int8),
+        seeds=np.asarray(seeds)[keep],
+        episode_ids=np.asarray(episode_ids)[keep],
+        parent_episode=None if parent_episode is None else np.asarray(parent_episode)[keep],
+        source=source if isinstance(source, str) else np.asarray(source, dtype=object)[keep],
+        steps=np.array([o.steps for o in kept], dtype=float),
+        pos_error_m=np.array([o.pos_error_m for o in kept], dtype=float),
+        orientation_error=np.array([o.orientation_error for o in kept], dtype=float),
+        slipped=np.array([o.reason == DROPPED for o in kept], dtype=object),
+        reason=np.array([o.reason for o in kept], dtype=object),
+        requested_start=np.asarray(requested_starts)[keep],
+    )
+
+
 def _write(out: Path, cfg: DatagenConfig, shard_index: int, source: str, starts: np.ndarray, goals: np.ndarray,
            outcomes: Sequence[Outcome], parents: np.ndarray | None, physics: dict, ctl_version: str, wall_s: float,
            kinds: np.ndarray | None = None) -> Path:
     ids = episode_ids(shard_index, len(outcomes))
     keep = np.array([o.ok for o in outcomes], dtype=bool)
     kept = [o for o in outcomes if o.ok]
-    table = PairTable.build(
-        cfg.object_name,
-        np.array([o.start for o in kept]).reshape(-1, 7),
-        goals[keep],
-        np.array([o.label for o in kept], dtype=np.int8),
-        seeds=_episode_seeds(cfg, shard_index, len(outcomes))[keep],
-        episode_ids=ids[keep],
-        parent_episode=None if parents is None else parents[keep],
-        source=source,
-        steps=np.array([o.steps for o in kept], dtype=float),
-        pos_error_m=np.array([o.pos_error_m for o in kept], dtype=float),
-        orientation_error=np.array([o.orientation_error for o in kept], dtype=float),
-        slipped=np.array([o.reason == DROPPED for o in kept], dtype=object),
-        reason=np.array([o.reason for o in kept], dtype=object),
-        requested_start=starts[keep],
-    )
+    table = outcome_table(cfg.object_name, outcomes, goals, starts, seeds=_episode_seeds(cfg, shard_index, len(outcomes)),
+                          episode_ids=ids, parent_episode=parents, source=source)
     reasons = [o.why_not for o in outcomes if not o.ok]
     meta = ShardMeta(
         object=cfg.object_name, generator_seed=cfg.seed, controller_version=ctl_version, physics=physics,

@@ -32,8 +32,17 @@ from typing import Any
 
 import numpy as np
 
-from rg_lab.data.datagen import DEFAULT_STEPS, DROPPED, REBALANCED_SHARD_OFFSET, Outcome, Runner, controller_version, sim_physics, sim_runner
-from rg_lab.data.dataset import PairTable, ShardMeta, file_sha256, read_shard, shard_paths, write_shard
+from rg_lab.data.datagen import (
+    DEFAULT_STEPS,
+    REBALANCED_SHARD_OFFSET,
+    Outcome,
+    Runner,
+    controller_version,
+    outcome_table,
+    sim_physics,
+    sim_runner,
+)
+from rg_lab.data.dataset import file_sha256, read_shard, shard_paths, write_shard
 
 
 def relabel_shard(path: Path, out: Path, runner: Runner, processes: int, physics: dict, ctl_version: str,
@@ -45,21 +54,8 @@ def relabel_shard(path: Path, out: Path, runner: Runner, processes: int, physics
     t0 = time.monotonic()
     outcomes: list[Outcome] = runner(meta.object, starts, table.goal, table.seed, steps, processes, advance) if len(table) else []
     keep = np.array([o.ok for o in outcomes], dtype=bool).reshape(-1)
-    kept = [o for o in outcomes if o.ok]
-    new = PairTable.build(
-        meta.object,
-        np.array([o.start for o in kept]).reshape(-1, 7),
-        table.goal[keep],
-        np.array([o.label for o in kept], dtype=np.int8),
-        seeds=table.seed[keep], episode_ids=table.episode_id[keep], parent_episode=table.parent_episode[keep],
-        source=table.source[keep],
-        steps=np.array([o.steps for o in kept], dtype=float),
-        pos_error_m=np.array([o.pos_error_m for o in kept], dtype=float),
-        orientation_error=np.array([o.orientation_error for o in kept], dtype=float),
-        slipped=np.array([o.reason == DROPPED for o in kept], dtype=object),
-        reason=np.array([o.reason for o in kept], dtype=object),
-        requested_start=starts[keep],
-    )
+    new = outcome_table(meta.object, outcomes, table.goal, starts, seeds=table.seed, episode_ids=table.episode_id,
+                        parent_episode=table.parent_episode, source=table.source)
     old_labels = table.label[keep]
     counts = {"rows": len(table), "kept": int(keep.sum()), "positives_before": int(table.label.sum()),
               "positives": int(new.label.sum()), "changed": int(np.sum(old_labels != new.label))}
