@@ -227,7 +227,7 @@ def test_fresh_metrics_counts_are_consistent():
 
 
 @pytest.mark.slow
-def test_fresh_simulates_scores_and_writes_json(trained):
+def test_fresh_simulates_scores_and_writes_json(trained, monkeypatch):
     """Four fresh pairs of 20 control steps through datagen's episodes in the real simulator."""
     import importlib; importlib.import_module("rg_lab.batch")  # always installed in the workspace: fail, never skip
     import importlib; importlib.import_module("rg_controller.policy")  # always installed in the workspace: fail, never skip
@@ -257,6 +257,13 @@ def test_fresh_simulates_scores_and_writes_json(trained):
     assert doc["distribution"] == "planner" and sum(k["pairs"] for k in by.values()) == 4
     assert set(by) <= {"rotation", "translation", "weighted", "goal", "uniform"}
     assert (root / "fresh" / f"seed{fresh.DEFAULT_SEED}-pairs4-steps20-planner").is_dir()
+    # cached pairs simulated with another grasp force are refused, not mixed in
+    from rg_lab.data import datagen
+
+    real = datagen.sim_physics()
+    monkeypatch.setattr(datagen, "sim_physics", lambda: {**real, datagen.GRASP_FORCE_KEY: 9.0})
+    with pytest.raises(RuntimeError, match="other physics"):
+        fresh.main(argv)
 
 
 def test_card_flags_models_trained_on_another_controllers_labels():

@@ -122,6 +122,11 @@ def physics_summary(text: str) -> str:
         parts.append(f"{p['substeps']} substeps")
     if p.get("control_period_s") is not None:
         parts.append(f"control period {1000 * float(p['control_period_s']):g} ms")
+    from rg_lab.data.datagen import GRASP_FORCE_KEY, GRASP_FORCE_UNRECORDED_N
+
+    force = p.get(GRASP_FORCE_KEY)
+    parts.append(f"grasp {float(force):g} N per finger" if force is not None
+                 else f"grasp not recorded ({GRASP_FORCE_UNRECORDED_N:g} N per finger)")
     return ", ".join(parts) or json.dumps(p, sort_keys=True)
 
 

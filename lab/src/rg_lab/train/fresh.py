@@ -68,7 +68,7 @@ def simulate_fresh(object_name: str, pairs: int, seed: int, steps: int, processe
     """``pairs`` usable episodes of fresh pairs (fewer only if ``MAX_ROUNDS`` shards do not give
     them) and counts ``{"episodes", "grasp_failures", "unhealthy", "shards", "kinds"}`` (``kinds``:
     each returned pair's edge kind with the planner distribution, else None)."""
-    from rg_lab.data.datagen import DatagenConfig, controller_version, generate, sim_physics
+    from rg_lab.data.datagen import DatagenConfig, controller_version, generate, physics_matches, sim_physics
 
     folder = Path(folder)
     ctl = controller_version()
@@ -84,6 +84,9 @@ def simulate_fresh(object_name: str, pairs: int, seed: int, steps: int, processe
         stale = sorted({m.controller_version for m in ds.metas} - {ctl})
         if stale:
             raise RuntimeError(f"{folder} holds episodes of another controller version; delete it or pass another --cache")
+        if any(not physics_matches(m.physics, physics) for m in ds.metas):
+            raise RuntimeError(f"{folder} holds episodes simulated with other physics (grasp force, time step); "
+                               "delete it or pass another --cache")
         episodes = sum(int(m.sampling.get("pairs", 0)) for m in ds.metas)
         if len(ds) >= pairs:
             break
