@@ -205,6 +205,33 @@ def test_a_planned_waypoint_that_cannot_be_reached_is_replanned_from_where_the_o
 
 
 @pytest.mark.slow
+def test_a_replan_from_just_outside_the_workspace_starts_on_the_box_face(stack):
+    """The cube grasped 3 mm beyond the box's +y face and pushed on toward twice the half extent (out of reach):
+    the re-plan request starts from the nearest pose inside the box (y on the face, the cube's
+    orientation), the path drives that shift first, then the goal (ExecutionConfig.replan_outside_m)."""
+    from rg_common import hand
+
+    _, s, _ = stack
+    face_m = hand.WORKSPACE_HALF_EXTENT_M[1]
+    outside = Pose.of([0.0, face_m + 0.003, 0.0], [1, 0, 0, 0])
+    reset = call(s, keys.srv_sim_reset(), ResetRequest("cube", outside, seed=0), ResetReply, 30.0)
+    assert reset.ok and reset.pose.pos_m[1] > face_m, reset
+    pressed = Pose.of([0.0, 2 * face_m, 0.0], [1, 0, 0, 0])
+    through = lambda req: PlanReply(True, (req.start, pressed, req.goal), (0.9, 0.9), 1, 3, 0.0)  # noqa: E731
+    straight = lambda req: PlanReply(True, (req.start, req.goal), (0.9,), 1, 2, 0.0)  # noqa: E731
+    asked, reply, phases = _manipulate_with_scripted_planner(s, [through, straight], GOALS["+1 cm y"])
+    assert len(asked) == 2, phases
+    start = asked[1].start
+    assert start.pos_m[1] == pytest.approx(face_m, abs=1e-9), start  # on the face, not where the cube is
+    assert hand.in_workspace(start.pos_m)
+    assert reply.replans == 1 and reply.waypoint_status[0] == "replanned", reply
+    # reported: the start, the pressed waypoint (re-planned), the shift onto the face, the goal
+    assert len(reply.waypoints) == 4 and reply.waypoints[2].pos_m[1] == pytest.approx(face_m, abs=1e-9), reply.waypoints
+    assert reply.waypoints[2].quat_wxyz == start.quat_wxyz
+    assert reply.success, reply
+
+
+@pytest.mark.slow
 def test_without_a_new_path_the_unreached_waypoint_is_passed_on_the_way_to_the_goal(stack):
     """The re-plan finds nothing: the controller passes the waypoint and drives on to the goal.
     The goal is the 1 cm shift toward the waypoint (the cube, pushed toward the unreachable
