@@ -29,8 +29,13 @@ ROLLER_INDICES = tuple(hand.JOINT_INDEX[f"{f.name}_roller"] for f in hand.FINGER
 
 @dataclass(frozen=True)
 class GraspConfig:
-    finger_force_n: float = 2.0
-    """Holding force of each revolute finger (sets the base servo's preload)."""
+    finger_force_n: float = 4.0
+    """Holding force of each revolute finger (sets the base servo's preload, which the controller
+    keeps as its squeeze). 4 N, not 2 N: at 2 N the concave objects' grasps sit at the edge of the
+    friction cone at rest (|f_t| / (mu f_n) 0.8-1.0 on three rollers) and drop on the first turn;
+    the controller alone on B-E went from 35 % to 47 % of the reporting pairs (3 N and 5 N were
+    worse than 4 N on the tuning pairs; ``docs/manipulation.md`` round 11). Recorded in every
+    label's physics (``rg_lab.data.datagen.sim_physics``)."""
     palm_force_n: float = 1.5
     """Holding force of the palm."""
     pin_time_s: float = 0.05
