@@ -95,7 +95,7 @@ def relabel(src: str | Path, out: str | Path, objects: Iterable[str] | None = No
     todo = sorted((p for p in paths if not (out / p.name).exists()), key=lambda p: (_is_rebalanced(p), p.name))
     total = {"shards": 0, "skipped_shards": len(paths) - len(todo), "rows": 0, "kept": 0, "positives_before": 0,
              "positives": 0, "changed": 0}
-    rows = sum(read_shard(p)[0].__len__() for p in todo)
+    rows = sum(len(read_shard(p)[0]) for p in todo)
     bar = tqdm(total=rows, unit="ep", desc="relabel", disable=not progress, file=sys.stderr)
     try:
         for p in todo:
