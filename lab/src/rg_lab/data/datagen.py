@@ -290,7 +290,6 @@ def _write(out: Path, cfg: DatagenConfig, shard_index: int, source: str, starts:
            kinds: np.ndarray | None = None) -> Path:
     ids = episode_ids(shard_index, len(outcomes))
     keep = np.array([o.ok for o in outcomes], dtype=bool)
-    kept = [o for o in outcomes if o.ok]
     table = outcome_table(cfg.object_name, outcomes, goals, starts, seeds=_episode_seeds(cfg, shard_index, len(outcomes)),
                           episode_ids=ids, parent_episode=parents, source=source)
     reasons = [o.why_not for o in outcomes if not o.ok]

@@ -43,6 +43,7 @@ from rg_lab.data.datagen import (
     sim_runner,
 )
 from rg_lab.data.dataset import file_sha256, read_shard, shard_paths, write_shard
+from rg_lab.data.planner_edges import KINDS
 
 
 def relabel_shard(path: Path, out: Path, runner: Runner, processes: int, physics: dict, ctl_version: str,
@@ -63,7 +64,7 @@ def relabel_shard(path: Path, out: Path, runner: Runner, processes: int, physics
     kinds = sampling.get("kinds")
     if kinds:
         sampling["kinds"] = [k for k, ok in zip(kinds, keep) if ok]
-        sampling["kind_counts"] = {k: sampling["kinds"].count(k) for k in (sampling.get("kind_counts") or {})}
+        sampling["kind_counts"] = {k: sampling["kinds"].count(k) for k in KINDS}  # as datagen counts them
     why_not = [o.why_not for o in outcomes if not o.ok]
     extra = {**meta.extra, "grasp_failures": why_not.count("grasp_failed"), "unhealthy": why_not.count("unhealthy"),
              "wall_s": round(time.monotonic() - t0, 2),
