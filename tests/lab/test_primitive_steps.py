@@ -72,3 +72,15 @@ def test_missing_cases_file_is_an_error_not_a_fresh_draw(tmp_path, capsys):
     assert ps.main(["--objects", "cube", "--starts", "1", "--cases", str(missing), "--out", str(tmp_path / "out")]) == 2
     assert "does not exist" in capsys.readouterr().err
     assert not missing.exists()
+
+
+def test_recorded_command_names_out_relative_to_the_working_directory(tmp_path, monkeypatch):
+    """settings.json records the command a user reruns from the checkout: a folder under the
+    working directory as a relative path (absolute or typed relative), one outside it as given."""
+    monkeypatch.chdir(tmp_path)
+    inside = str(tmp_path / "results" / "steps")
+    assert ps.recorded_command(["--seed", "2", "--out", inside]) == "rg eval --steps --seed 2 --out results/steps"
+    assert ps.recorded_command([f"--out={inside}", "--cases", "./c.json"]) == \
+        "rg eval --steps --out=results/steps --cases c.json"
+    assert ps.recorded_command(["--out", "/elsewhere/x"]) == "rg eval --steps --out /elsewhere/x"
+    assert ps.recorded_command([]) == "rg eval --steps"

@@ -223,6 +223,30 @@ def build_parser() -> argparse.ArgumentParser:
     return p
 
 
+def _relative_to_cwd(path: str) -> str:
+    """``path`` relative to the working directory when it lies under it (the checkout, for a
+    committed results folder), else as given."""
+    p = Path(path).absolute()
+    try:
+        return str(p.relative_to(Path.cwd().absolute()))
+    except ValueError:
+        return path
+
+
+def recorded_command(argv: list[str]) -> str:
+    """The command line written to ``settings.json``: ``argv`` with the ``--out`` and
+    ``--cases`` paths relative to the working directory (so a folder run from the checkout
+    records ``--out results/...``, not this machine's absolute path)."""
+    words = list(argv)
+    for i, w in enumerate(words):
+        for flag in ("--out", "--cases"):
+            if w == flag and i + 1 < len(words):
+                words[i + 1] = _relative_to_cwd(words[i + 1])
+            elif w.startswith(flag + "="):
+                words[i] = flag + "=" + _relative_to_cwd(w[len(flag) + 1:])
+    return " ".join(["rg eval --steps", *words])
+
+
 def main(argv: list[str] | None = None) -> int:
     from tqdm import tqdm
 
@@ -262,7 +286,7 @@ def main(argv: list[str] | None = None) -> int:
             print(f"drawing {args.starts} feasible starts for {obj} ...", flush=True)
             cases[f"{key}/{obj}"] = draw_cases(obj, args.starts, args.seed, rot_rad, trans_m)
             cases_path.write_text(json.dumps(cases))
-    spath.write_text(json.dumps({**settings, "command": "rg eval --steps " + " ".join(argv or [])}, indent=1))
+    spath.write_text(json.dumps({**settings, "command": recorded_command(argv or [])}, indent=1))
     results = out / "results.jsonl"
     done = {json.loads(x)["key"] for x in results.read_text().splitlines() if x.strip()} if results.exists() else set()
     jobs = [(c, k) for obj in objects for c in cases[f"{key}/{obj}"] for k in kinds if f"{obj}/{k}/{c['index']}" not in done]
