@@ -5,6 +5,7 @@ from __future__ import annotations
 import pytest
 import csv
 import json
+import math
 import subprocess
 import sys
 
@@ -59,6 +60,49 @@ def test_plan_paths_records_found_paths_ending_at_the_goal():
     assert p["found"] and p["model"] == "const" and p["waypoints"][-1] == goal.to_dict()
     assert p["waypoints"][0] != start.to_dict() and len(p["edge_scores"]) == len(p["waypoints"])
     assert all(s == 1.0 for s in p["edge_scores"])
+
+
+def test_a_plan_per_repeat_gives_each_repeat_its_own_seeded_plan():
+    """--plan-per-repeat: pairs x repeats plans, pair-major, repeat 0 on the pair's own seed (the
+    one plan it gets otherwise), the other repeats on other seeds, so their paths differ (a
+    120-degree turn no single edge of the threshold scorer covers: the RRT's path depends on it)."""
+    from rg_common.geometry import Pose, quat_from_axis_angle
+    from rg_planner.core.scorer import ThresholdScorer
+    from rg_lab.eval.planning import REPEAT_SEED_STRIDE, plan_index, plan_paths
+
+    pairs = [(Pose.identity(), Pose.of([0.004, 0.0, 0.0], quat_from_axis_angle([0, 0, 1], math.radians(120))))] * 2
+    scorer = ThresholdScorer(max_rot_rad=math.radians(50.0), max_pos_m=0.01)
+    once = plan_paths("cube", pairs, "c2", 5.0, scorer=scorer, model="thr", sha="x")
+    each = plan_paths("cube", pairs, "c2", 5.0, scorer=scorer, model="thr", sha="x", repeats=3)
+    assert [p["seed"] for p in once] == [0, 1]
+    assert [p["seed"] for p in each] == [0, REPEAT_SEED_STRIDE, 2 * REPEAT_SEED_STRIDE,
+                                         1, 1 + REPEAT_SEED_STRIDE, 1 + 2 * REPEAT_SEED_STRIDE]
+    assert all(p["found"] for p in each)
+    for pair in range(2):
+        assert each[plan_index(pair, 0, 3, True)]["waypoints"] == once[plan_index(pair, 0, 3, False)]["waypoints"]
+    paths = {json.dumps(p["waypoints"]) for p in each[:3]}
+    assert len(paths) > 1, "the repeats of a pair were given the same plan"
+    # the trial of (pair 1, repeat 2) drives its own plan
+    from argparse import Namespace
+
+    from rg_lab.eval.execution import trial_job
+    from rg_lab.eval.trials import Trial
+
+    args = Namespace(seed=0, steps_per_waypoint=600, on_waypoint_failure="next", repeats=3, plan_per_repeat=True)
+    job = trial_job(Trial("cube", 1, 2, "c2"), {"cube": pairs}, {"c2/cube": each}, args)
+    assert job["waypoints"] == each[5]["waypoints"]
+    args.plan_per_repeat = False
+    assert trial_job(Trial("cube", 1, 2, "c2"), {"cube": pairs}, {"c2/cube": once}, args)["waypoints"] == once[1]["waypoints"]
+
+
+def test_a_folder_planned_once_per_pair_is_not_resumed_with_a_plan_per_repeat(tmp_path):
+    from rg_lab.eval.planning import check_resumable
+
+    settings = {"pairs": 5, "repeats": 5, "steps_per_waypoint": 600, "seed": 0, "quick": False,
+                "plan_timeout_s": 30.0, "balanced_scores": False, "on_waypoint_failure": "next"}
+    (tmp_path / "settings.json").write_text(json.dumps(settings))
+    assert "plan_per_repeat=False" in check_resumable(tmp_path, {**settings, "plan_per_repeat": True}, {})
+    assert check_resumable(tmp_path, settings, {}) is None
 
 
 def test_a_planner_success_is_simulated_again_and_recorded_with_its_waypoints(tmp_path):

@@ -94,6 +94,10 @@ def add_arguments(e: argparse.ArgumentParser) -> None:
     e.add_argument("--planner-set", action="append", default=[], metavar="NAME=VALUE",
                    help="PlannerConfig override for the planner conditions' plans and re-plans, repeatable "
                         "(e.g. --planner-set max_extend_rot_rad=1.0472; 'none' for None)")
+    e.add_argument("--plan-per-repeat", action="store_true",
+                   help="planner conditions: plan each repeat afresh (planner seed pair + 1000 x repeat; repeat 0 keeps the "
+                        "pair's seed) instead of once per pair, so that a cell averages over pairs x repeats plans, not "
+                        "over pairs: one plan per pair makes a cell move by a whole pair's repeats when one plan changes")
     e.add_argument("--max-replans", type=int, default=2,
                    help="planner conditions: re-plan from the current pose when a waypoint is not reached, at most this "
                         "many times per trial, as the controller service does (default: %(default)s; 0: open loop)")
@@ -125,6 +129,8 @@ def cmd_eval(args: argparse.Namespace) -> int:
     settings = {k: getattr(args, k) for k in ("objects", "conditions", "pairs", "repeats", "steps_per_waypoint",
                                               "plan_timeout_s", "seed", "quick", "balanced_scores",
                                               "on_waypoint_failure", "max_replans", "replan_outside_mm")}
+    if getattr(args, "plan_per_repeat", False):
+        settings["plan_per_repeat"] = True
     args.randomisation = NOMINAL if getattr(args, "nominal", False) else Randomisation()
     args.final_approach = FinalApproach(enabled=getattr(args, "final_approach", True))
     from rg_lab.data.datagen import sim_physics
@@ -164,7 +170,8 @@ def cmd_eval(args: argparse.Namespace) -> int:
             print(f"planning {obj} ({CONDITION_NAMES[c]}) ...", flush=True)
             plans[f"{c}/{obj}"] = plan_paths(obj, pairs_by_obj[obj], c, args.plan_timeout_s, processes=args.processes,
                                              balanced_scores=args.balanced_scores,
-                                             planner_overrides=args.planner_overrides)
+                                             planner_overrides=args.planner_overrides,
+                                             repeats=args.repeats if getattr(args, "plan_per_repeat", False) else 1)
             plans_path.write_text(json.dumps(plans))
     results_path = out / "results.jsonl"
     done = set()

@@ -45,6 +45,10 @@ def check_resumable(out: Path, settings: dict, plans: dict) -> str | None:
                   "max_replans"):
             if k in settings and old.get(k) != settings[k]:
                 return f"{path} was made with {k}={old[k]!r}, this run has {settings[k]!r}"
+        # folders from before the option existed planned once per pair
+        if old.get("plan_per_repeat", False) != settings.get("plan_per_repeat", False):
+            return (f"{path} was made with plan_per_repeat={old.get('plan_per_repeat', False)!r}, "
+                    f"this run has {settings.get('plan_per_repeat', False)!r}")
         if "physics" in settings:  # folders from before it was recorded: the same step, the 2 N grasp
             from rg_lab.data.datagen import GRASP_FORCE_KEY, physics_matches
 
@@ -81,15 +85,30 @@ def check_resumable(out: Path, settings: dict, plans: dict) -> str | None:
     return None
 
 
+REPEAT_SEED_STRIDE = 1000
+"""Planner seed of (pair i, repeat r) with a plan per repeat: ``i + REPEAT_SEED_STRIDE * r``;
+repeat 0 keeps seed ``i``, the seed of the pair's one plan otherwise."""
+
+
+def plan_index(pair: int, repeat: int, repeats: int, per_repeat: bool) -> int:
+    """Where trial (pair, repeat)'s plan sits in a condition's list of plans: one per pair, or
+    with a plan per repeat, pair-major (``pair * repeats + repeat``)."""
+    return pair * repeats + repeat if per_repeat else pair
+
+
 def plan_paths(obj: str, pairs: list[tuple[Pose, Pose]], condition: str, timeout_s: float,
                scorer=None, model: str | None = None, sha: str = "", processes: int = 1,
-               balanced_scores: bool = False, planner_overrides: dict | None = None) -> list[dict]:
-    """Waypoints (without the start) per pair for a planner condition, planned in ``processes``
-    worker processes (one torch thread and one copy of the model each). ``scorer``: injected
+               balanced_scores: bool = False, planner_overrides: dict | None = None,
+               repeats: int = 1) -> list[dict]:
+    """Waypoints (without the start) for a planner condition, planned in ``processes`` worker
+    processes (one torch thread and one copy of the model each): one plan per pair (planner
+    seed = the pair's index), or with ``repeats`` > 1 one per (pair, repeat), pair-major (seeds
+    :data:`REPEAT_SEED_STRIDE`; :func:`plan_index` finds a trial's). ``scorer``: injected
     instead of the condition's shipped model (in this process; for tests). ``planner_overrides``:
     ``PlannerConfig`` fields other than the defaults (recorded in every plan)."""
     overrides = dict(planner_overrides or {})
-    jobs = [(obj, i, start.to_dict(), goal.to_dict(), timeout_s, overrides) for i, (start, goal) in enumerate(pairs)]
+    jobs = [(obj, i + REPEAT_SEED_STRIDE * r, start.to_dict(), goal.to_dict(), timeout_s, overrides)
+            for i, (start, goal) in enumerate(pairs) for r in range(max(1, repeats))]
     if scorer is None:
         model = condition_model(obj, condition)
         sha = model_sha256(model)
@@ -139,15 +158,15 @@ def _plan_one(job: tuple) -> dict:
     from rg_planner.core import plan
     from rg_planner.core.feasible import feasibility_for  # as the planner service plans (feasible_candidates)
 
-    obj, i, start, goal, timeout_s, overrides = job
+    obj, seed, start, goal, timeout_s, overrides = job
     start = Pose.of(start["pos_m"], start["quat_wxyz"])
     goal = Pose.of(goal["pos_m"], goal["quat_wxyz"])
     t0 = time.perf_counter()
-    res = plan(start, goal, _PLANNER["scorer"], obj, planner_config(timeout_s, overrides), seed=i,
+    res = plan(start, goal, _PLANNER["scorer"], obj, planner_config(timeout_s, overrides), seed=seed,
                feasible=feasibility_for(obj))
     wall = time.perf_counter() - t0
     wps = [w.to_dict() for w in res.waypoints[1:]] if res.found else [goal.to_dict()]
-    return {"found": bool(res.found), "waypoints": wps, "planning_time_s": wall, "timeout_s": timeout_s,
+    return {"found": bool(res.found), "waypoints": wps, "planning_time_s": wall, "timeout_s": timeout_s, "seed": seed,
             "feasibility": PLAN_FEASIBILITY,
             "timed_out": bool(res.timed_out),
             "edge_scores": [float(x) for x in res.edge_scores]}
