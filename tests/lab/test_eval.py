@@ -334,3 +334,28 @@ def test_a_folder_made_with_overrides_is_not_resumed_without_them(tmp_path):
         assert check_resumable(tmp_path, {**settings, key: value}, {}) is None
         (tmp_path / "settings.json").write_text(json.dumps(settings))
         assert key in check_resumable(tmp_path, {**settings, key: value}, {})
+
+
+@pytest.mark.parametrize("folder", ["ablation", "ablation_plan_per_repeat"])
+def test_the_recorded_command_parses_and_reproduces_the_settings(folder):
+    """settings.json's command is one a user can rerun: rg eval's own parser takes it (the
+    physics is recorded, not an option: it was once written as '--physics {...}'), and the
+    options it gives are the recorded settings."""
+    import argparse
+    import shlex
+    from pathlib import Path
+
+    from rg_lab.eval.evaluate import add_arguments, recorded_command
+
+    settings = json.loads((Path(__file__).resolve().parents[2] / "results" / folder / "settings.json").read_text())
+    settings.pop("command")
+    command = recorded_command(settings)
+    assert command.startswith("rg eval ") and "--physics" not in command
+    p = argparse.ArgumentParser()
+    add_arguments(p)
+    args = p.parse_args(shlex.split(command)[2:])
+    for k in ("objects", "conditions", "pairs", "repeats", "steps_per_waypoint", "plan_timeout_s", "seed",
+              "on_waypoint_failure", "max_replans", "replan_outside_mm"):
+        assert getattr(args, k) == settings[k], k
+    assert args.plan_per_repeat == settings.get("plan_per_repeat", False)
+    assert not args.nominal and args.final_approach

@@ -112,6 +112,23 @@ def add_arguments(e: argparse.ArgumentParser) -> None:
                    help="run the primitive-step benchmark instead (rg_lab.eval.primitive_steps; `rg eval --steps --help`)")
 
 
+def recorded_command(settings: dict) -> str:
+    """The ``rg eval`` command line that makes ``settings`` (written to ``settings.json``):
+    every option that differs from off, the overrides as ``--set`` / ``--planner-set``; what is
+    recorded but not an option (the physics, the protocol) maps to ``--nominal`` /
+    ``--no-final-approach`` or to nothing."""
+    flags = [f"--{k.replace('_', '-')}" + ("" if isinstance(v, bool) else f" {v}") for k, v in settings.items()
+             if k not in ("quick", "randomisation", "final_approach", "controller_overrides", "planner_overrides", "physics")
+             and v is not False]
+    flags += [f"--set {k}={v}" for k, v in settings.get("controller_overrides", {}).items()]
+    flags += [f"--planner-set {k}={v}" for k, v in settings.get("planner_overrides", {}).items()]
+    if settings["randomisation"] == NOMINAL.to_dict():
+        flags.append("--nominal")
+    if not settings["final_approach"]["enabled"]:
+        flags.append("--no-final-approach")
+    return "rg eval " + " ".join(flags)
+
+
 def cmd_eval(args: argparse.Namespace) -> int:
     from tqdm import tqdm
 
@@ -208,16 +225,8 @@ def cmd_eval(args: argparse.Namespace) -> int:
         w.writerows(summary)
     md = markdown(summary, settings, rows)
     (out / "summary.md").write_text(md)
-    flags = [f"--{k.replace('_', '-')}" + ("" if isinstance(v, bool) else f" {v}") for k, v in settings.items()
-             if k not in ("quick", "randomisation", "final_approach", "controller_overrides", "planner_overrides")
-             and v is not False]
-    flags += [f"--set {k}={v}" for k, v in settings.get("controller_overrides", {}).items()]
-    flags += [f"--planner-set {k}={v}" for k, v in settings.get("planner_overrides", {}).items()]
-    if settings["randomisation"] == NOMINAL.to_dict():
-        flags.append("--nominal")
-    if not settings["final_approach"]["enabled"]:
-        flags.append("--no-final-approach")
-    (out / "settings.json").write_text(json.dumps({**settings, "command": "rg eval " + " ".join(flags)}, indent=1))
+    command = recorded_command(settings)
+    (out / "settings.json").write_text(json.dumps({**settings, "command": command}, indent=1))
     figure(summary, out / "fig6.png")
     print(md)
     return 0
