@@ -26,3 +26,26 @@ def test_rows_without_contact_counts_give_no_contact_line():
     rows = [_row(0, True, "reached", [0.0] * 4)]
     del rows[0]["contact_lost_share_early"]
     assert contact_lines(rows) == []
+
+
+def test_the_recorded_command_parses_back_to_the_settings():
+    """settings.json names the command that made it: the baseline's own parser takes it and
+    gives the recorded settings (the committed folder's, written before the command was)."""
+    import json
+    import shlex
+    from pathlib import Path
+
+    from rg_lab.eval.baseline import build_parser, recorded_command
+
+    settings = json.loads((Path(__file__).resolve().parents[2] / "results" / "controller_baseline" / "settings.json").read_text())
+    settings.pop("command", None)
+    command = recorded_command(settings)
+    args = build_parser().parse_args(shlex.split(command)[3:])
+    assert args.objects.split(",") == settings["objects"] and args.pairs == settings["pairs_per_object"]
+    assert args.steps == settings["steps"] and args.seed == settings["seed"]
+    assert not args.nominal and args.final_approach and args.set == []
+    from rg_lab.eval.protocol import NOMINAL
+
+    nominal = {**settings, "randomisation": NOMINAL.to_dict(), "controller_overrides": {"reach_margin": 0.1}}
+    args = build_parser().parse_args(shlex.split(recorded_command(nominal))[3:])
+    assert args.nominal and args.set == ["reach_margin=0.1"]

@@ -106,14 +106,7 @@ def contact_lines(rows: list[dict]) -> list[str]:
                 "the four rollers; trials in brackets): " + ", ".join(cells) + "."]
 
 
-def main(argv: list[str] | None = None) -> int:
-    from tqdm import tqdm
-
-    from .execution import map_trials, trial_job
-    from .protocol import NOMINAL, FinalApproach, Randomisation
-    from .primitive_steps import parse_overrides
-    from .trials import Trial, draw_pairs
-
+def build_parser() -> argparse.ArgumentParser:
     p = argparse.ArgumentParser(prog="rg lab baseline", description=__doc__,
                                 formatter_class=argparse.RawDescriptionHelpFormatter)
     p.add_argument("--objects", default=",".join(TRAINING_OBJECTS), help="comma-separated objects (default: the training objects)")
@@ -127,6 +120,33 @@ def main(argv: list[str] | None = None) -> int:
     p.add_argument("--set", action="append", default=[], metavar="NAME=VALUE",
                    help="ControllerConfig override, repeatable (e.g. --set reach_margin=0.1)")
     p.add_argument("--out", default="results/controller_baseline", help="output folder (default: %(default)s)")
+    return p
+
+
+def recorded_command(settings: dict) -> str:
+    """The ``rg lab baseline`` command line that makes ``settings`` (written to ``settings.json``;
+    ``--processes`` and ``--out`` do not change the episodes and are left out)."""
+    from .protocol import NOMINAL
+
+    words = ["rg lab baseline", f"--objects {','.join(settings['objects'])}", f"--pairs {settings['pairs_per_object']}",
+             f"--steps {settings['steps']}", f"--seed {settings['seed']}"]
+    if settings["randomisation"] == NOMINAL.to_dict():
+        words.append("--nominal")
+    if not settings["final_approach"]["enabled"]:
+        words.append("--no-final-approach")
+    words += [f"--set {k}={v}" for k, v in settings.get("controller_overrides", {}).items()]
+    return " ".join(words)
+
+
+def main(argv: list[str] | None = None) -> int:
+    from tqdm import tqdm
+
+    from .execution import map_trials, trial_job
+    from .protocol import NOMINAL, FinalApproach, Randomisation
+    from .primitive_steps import parse_overrides
+    from .trials import Trial, draw_pairs
+
+    p = build_parser()
     args = p.parse_args(argv)
     objects = [o for o in args.objects.split(",") if o]
     args.steps_per_waypoint, args.on_waypoint_failure = args.steps, "next"
@@ -141,10 +161,13 @@ def main(argv: list[str] | None = None) -> int:
     out = Path(args.out)
     out.mkdir(parents=True, exist_ok=True)
     settings_path, rows_path = out / "settings.json", out / "baseline.jsonl"
-    if settings_path.exists() and rows_path.exists() and json.loads(settings_path.read_text()) != settings:
-        print(f"rg lab baseline: {out} holds episodes made with other settings; pass another --out")
-        return 2
-    settings_path.write_text(json.dumps(settings, indent=1))
+    if settings_path.exists() and rows_path.exists():
+        old = json.loads(settings_path.read_text())
+        old.pop("command", None)  # folders from before it was recorded have none
+        if old != settings:
+            print(f"rg lab baseline: {out} holds episodes made with other settings; pass another --out")
+            return 2
+    settings_path.write_text(json.dumps({**settings, "command": recorded_command(settings)}, indent=1))
     done = {json.loads(line)["key"]: json.loads(line) for line in rows_path.read_text().splitlines() if line.strip()} \
         if rows_path.exists() else {}
     pairs_by_obj, jobs = {}, []
