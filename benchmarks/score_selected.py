@@ -21,7 +21,7 @@ from pathlib import Path
 
 import numpy as np
 
-THRESHOLD = 0.75
+from rg_lab.train.config import PLANNER_THRESHOLD as THRESHOLD
 
 
 def shard_range(text: str) -> range:

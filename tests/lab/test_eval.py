@@ -73,13 +73,13 @@ def test_a_plan_per_repeat_gives_each_repeat_its_own_seeded_plan():
     pairs = [(Pose.identity(), Pose.of([0.004, 0.0, 0.0], quat_from_axis_angle([0, 0, 1], math.radians(120))))] * 2
     scorer = ThresholdScorer(max_rot_rad=math.radians(50.0), max_pos_m=0.01)
     once = plan_paths("cube", pairs, "c2", 5.0, scorer=scorer, model="thr", sha="x")
-    each = plan_paths("cube", pairs, "c2", 5.0, scorer=scorer, model="thr", sha="x", repeats=3)
+    each = plan_paths("cube", pairs, "c2", 5.0, scorer=scorer, model="thr", sha="x", per_pair=3)
     assert [p["seed"] for p in once] == [0, 1]
     assert [p["seed"] for p in each] == [0, REPEAT_SEED_STRIDE, 2 * REPEAT_SEED_STRIDE,
                                          1, 1 + REPEAT_SEED_STRIDE, 1 + 2 * REPEAT_SEED_STRIDE]
     assert all(p["found"] for p in each)
     for pair in range(2):
-        assert each[plan_index(pair, 0, 3, True)]["waypoints"] == once[plan_index(pair, 0, 3, False)]["waypoints"]
+        assert each[plan_index(pair, 0, 3)]["waypoints"] == once[plan_index(pair, 0, 1)]["waypoints"]
     paths = {json.dumps(p["waypoints"]) for p in each[:3]}
     assert len(paths) > 1, "the repeats of a pair were given the same plan"
     # the trial of (pair 1, repeat 2) drives its own plan

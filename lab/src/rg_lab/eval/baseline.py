@@ -126,16 +126,10 @@ def build_parser() -> argparse.ArgumentParser:
 def recorded_command(settings: dict) -> str:
     """The ``rg lab baseline`` command line that makes ``settings`` (written to ``settings.json``;
     ``--processes`` and ``--out`` do not change the episodes and are left out)."""
-    from .protocol import NOMINAL
+    from .protocol import protocol_flags
 
-    words = ["rg lab baseline", f"--objects {','.join(settings['objects'])}", f"--pairs {settings['pairs_per_object']}",
-             f"--steps {settings['steps']}", f"--seed {settings['seed']}"]
-    if settings["randomisation"] == NOMINAL.to_dict():
-        words.append("--nominal")
-    if not settings["final_approach"]["enabled"]:
-        words.append("--no-final-approach")
-    words += [f"--set {k}={v}" for k, v in settings.get("controller_overrides", {}).items()]
-    return " ".join(words)
+    return " ".join(["rg lab baseline", f"--objects {','.join(settings['objects'])}", f"--pairs {settings['pairs_per_object']}",
+                     f"--steps {settings['steps']}", f"--seed {settings['seed']}", *protocol_flags(settings)])
 
 
 def main(argv: list[str] | None = None) -> int:

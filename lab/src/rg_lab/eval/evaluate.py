@@ -42,9 +42,9 @@ from pathlib import Path
 from rg_common.geometry import Pose
 
 from .execution import map_trials, run_trial, trial_job
-from .planning import check_resumable, plan_paths
+from .planning import check_resumable, plan_paths, plans_per_pair
 from .report import figure, markdown, record_trial, summarise
-from .protocol import NOMINAL, FinalApproach, Randomisation
+from .protocol import NOMINAL, FinalApproach, Randomisation, protocol_flags
 from .trials import CONDITION_NAMES, CONDITIONS, OBJECTS, Trial, conditions_for, draw_pairs
 
 
@@ -120,13 +120,8 @@ def recorded_command(settings: dict) -> str:
     flags = [f"--{k.replace('_', '-')}" + ("" if isinstance(v, bool) else f" {v}") for k, v in settings.items()
              if k not in ("quick", "randomisation", "final_approach", "controller_overrides", "planner_overrides", "physics")
              and v is not False]
-    flags += [f"--set {k}={v}" for k, v in settings.get("controller_overrides", {}).items()]
     flags += [f"--planner-set {k}={v}" for k, v in settings.get("planner_overrides", {}).items()]
-    if settings["randomisation"] == NOMINAL.to_dict():
-        flags.append("--nominal")
-    if not settings["final_approach"]["enabled"]:
-        flags.append("--no-final-approach")
-    return "rg eval " + " ".join(flags)
+    return " ".join(["rg eval", *flags, *protocol_flags(settings)])
 
 
 def cmd_eval(args: argparse.Namespace) -> int:
@@ -188,7 +183,7 @@ def cmd_eval(args: argparse.Namespace) -> int:
             plans[f"{c}/{obj}"] = plan_paths(obj, pairs_by_obj[obj], c, args.plan_timeout_s, processes=args.processes,
                                              balanced_scores=args.balanced_scores,
                                              planner_overrides=args.planner_overrides,
-                                             repeats=args.repeats if getattr(args, "plan_per_repeat", False) else 1)
+                                             per_pair=plans_per_pair(args))
             plans_path.write_text(json.dumps(plans))
     results_path = out / "results.jsonl"
     done = set()

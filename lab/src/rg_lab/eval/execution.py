@@ -10,7 +10,7 @@ from dataclasses import asdict
 
 from rg_common.geometry import Pose, pose_errors
 
-from .planning import plan_index
+from .planning import plan_index, plans_per_pair
 from .protocol import (TRACKED_REACH_MARGIN, FinalApproach, FinalErrorPolicy, Perturbation, Randomisation, TrackedPoseModel,
                        apply_physics)
 from .trials import Trial, trial_perturbation
@@ -116,8 +116,7 @@ def trial_job(t: Trial, pairs_by_obj: dict, plans: dict, args: argparse.Namespac
     if t.condition == "c3":
         p = {"found": False, "waypoints": [goal.to_dict()]}
     else:
-        per_repeat = bool(getattr(args, "plan_per_repeat", False))
-        p = plans[f"{t.condition}/{t.object}"][plan_index(t.pair, t.repeat, args.repeats if per_repeat else 1, per_repeat)]
+        p = plans[f"{t.condition}/{t.object}"][plan_index(t.pair, t.repeat, plans_per_pair(args))]
     randomisation = getattr(args, "randomisation", None) or Randomisation()
     approach = getattr(args, "final_approach", None) or FinalApproach()
     return {"key": t.key, **asdict(t), "start": start.to_dict(), "goal": goal.to_dict(),

@@ -90,25 +90,30 @@ REPEAT_SEED_STRIDE = 1000
 repeat 0 keeps seed ``i``, the seed of the pair's one plan otherwise."""
 
 
-def plan_index(pair: int, repeat: int, repeats: int, per_repeat: bool) -> int:
-    """Where trial (pair, repeat)'s plan sits in a condition's list of plans: one per pair, or
-    with a plan per repeat, pair-major (``pair * repeats + repeat``)."""
-    return pair * repeats + repeat if per_repeat else pair
+def plans_per_pair(args) -> int:
+    """How many plans each pair of a run gets: one, or with ``--plan-per-repeat`` one per repeat."""
+    return int(args.repeats) if getattr(args, "plan_per_repeat", False) else 1
+
+
+def plan_index(pair: int, repeat: int, per_pair: int) -> int:
+    """Where trial (pair, repeat)'s plan sits in a condition's list of plans, ``per_pair`` plans
+    per pair (:func:`plans_per_pair`), pair-major: the pair's one plan, or its repeat's."""
+    return pair * per_pair + (repeat if per_pair > 1 else 0)
 
 
 def plan_paths(obj: str, pairs: list[tuple[Pose, Pose]], condition: str, timeout_s: float,
                scorer=None, model: str | None = None, sha: str = "", processes: int = 1,
                balanced_scores: bool = False, planner_overrides: dict | None = None,
-               repeats: int = 1) -> list[dict]:
+               per_pair: int = 1) -> list[dict]:
     """Waypoints (without the start) for a planner condition, planned in ``processes`` worker
     processes (one torch thread and one copy of the model each): one plan per pair (planner
-    seed = the pair's index), or with ``repeats`` > 1 one per (pair, repeat), pair-major (seeds
+    seed = the pair's index), or with ``per_pair`` > 1 one per (pair, repeat), pair-major (seeds
     :data:`REPEAT_SEED_STRIDE`; :func:`plan_index` finds a trial's). ``scorer``: injected
     instead of the condition's shipped model (in this process; for tests). ``planner_overrides``:
     ``PlannerConfig`` fields other than the defaults (recorded in every plan)."""
     overrides = dict(planner_overrides or {})
     jobs = [(obj, i + REPEAT_SEED_STRIDE * r, start.to_dict(), goal.to_dict(), timeout_s, overrides)
-            for i, (start, goal) in enumerate(pairs) for r in range(max(1, repeats))]
+            for i, (start, goal) in enumerate(pairs) for r in range(max(1, per_pair))]
     if scorer is None:
         model = condition_model(obj, condition)
         sha = model_sha256(model)

@@ -190,6 +190,18 @@ class FinalApproach:
         return replace(base, max_steps=self.cap_steps)
 
 
+def protocol_flags(settings: dict) -> list[str]:
+    """The options of ``rg eval`` and ``rg lab baseline`` that give a results folder's recorded
+    protocol and controller overrides (``settings.json``'s ``controller_overrides``,
+    ``randomisation``, ``final_approach``), for the command line it records."""
+    flags = [f"--set {k}={v}" for k, v in (settings.get("controller_overrides") or {}).items()]
+    if settings["randomisation"] == NOMINAL.to_dict():
+        flags.append("--nominal")
+    if not settings["final_approach"]["enabled"]:
+        flags.append("--no-final-approach")
+    return flags
+
+
 @dataclass
 class ContactLossCount:
     """How often each roller read out of contact (sampled normal force below
