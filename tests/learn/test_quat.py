@@ -42,3 +42,26 @@ def test_canonical_and_uniform():
     # uniform on SO(3): |w| = cos(theta / 2) has E[w^2] = 1/2 ... each component squared averages 1/4
     assert np.allclose(np.mean(q**2, axis=0), 0.25, atol=0.02)
     assert np.allclose(canonical(np.array([[0.0, 0.0, -1.0, 0.0]])), [[0.0, 0.0, 1.0, 0.0]])
+
+
+def test_torch_rotation_matrices_closed_forms():
+    """The network's quaternion-to-matrix map (an outer product times a fixed 16 x 9 matrix):
+    a quarter turn about z maps x to y, the matrices are rotations, unnormalised and negated
+    quaternions give the same matrix, and it matches the numpy version."""
+    import math
+
+    import torch
+    from rg_planner.learn.model import quat_to_matrix_torch
+
+    c, s = math.cos(math.pi / 4), math.sin(math.pi / 4)
+    rz = quat_to_matrix_torch(torch.tensor([[c, 0.0, 0.0, s]], dtype=torch.float64))[0]
+    assert torch.allclose(rz @ torch.tensor([1.0, 0.0, 0.0], dtype=torch.float64), torch.tensor([0.0, 1.0, 0.0], dtype=torch.float64))
+    rng = np.random.default_rng(1)
+    q = np.stack([random_quat(rng) for _ in range(50)])
+    r = quat_to_matrix_torch(torch.as_tensor(3.0 * q)).numpy()  # normalised inside
+    assert np.allclose(r, [quat_to_matrix(x) for x in q], atol=1e-12)
+    assert np.allclose(quat_to_matrix_torch(torch.as_tensor(-q)).numpy(), r, atol=1e-12)
+    assert np.allclose(np.einsum("bij,bkj->bik", r, r), np.eye(3), atol=1e-12)
+    assert np.allclose(np.linalg.det(r), 1.0)
+    batched = quat_to_matrix_torch(torch.as_tensor(q.reshape(5, 10, 4), dtype=torch.float32))
+    assert batched.shape == (5, 10, 3, 3) and batched.dtype == torch.float32

@@ -114,18 +114,41 @@ class ModelConfig:
         return ModelConfig(**{k: (tuple(v) if isinstance(v, list) else v) for k, v in d.items() if k in known})
 
 
+def _quadratic_form_map() -> torch.Tensor:
+    """``(16, 9)``: the rotation matrix of a unit quaternion q (wxyz) is linear in the products
+    q_i q_j: ``R.flatten() = (q q^T).flatten() @ C`` (the diagonal uses w^2 + x^2 - y^2 - z^2
+    = 1 - 2 (y^2 + z^2), which holds for unit q)."""
+    c = torch.zeros(4, 4, 9)
+    w, x, y, z = range(4)
+
+    def put(entry: int, terms: list[tuple[int, int, float]]) -> None:
+        for i, j, v in terms:
+            c[i, j, entry] += v
+
+    put(0, [(w, w, 1), (x, x, 1), (y, y, -1), (z, z, -1)])
+    put(1, [(x, y, 2), (w, z, -2)])
+    put(2, [(x, z, 2), (w, y, 2)])
+    put(3, [(x, y, 2), (w, z, 2)])
+    put(4, [(w, w, 1), (x, x, -1), (y, y, 1), (z, z, -1)])
+    put(5, [(y, z, 2), (w, x, -2)])
+    put(6, [(x, z, 2), (w, y, -2)])
+    put(7, [(y, z, 2), (w, x, 2)])
+    put(8, [(w, w, 1), (x, x, -1), (y, y, -1), (z, z, 1)])
+    return c.reshape(16, 9)
+
+
+_QUAT_TO_MATRIX = _quadratic_form_map()
+
+
 def quat_to_matrix_torch(q: torch.Tensor) -> torch.Tensor:
-    """``(..., 4)`` wxyz quaternions (normalised here) to ``(..., 3, 3)`` rotation matrices."""
+    """``(..., 4)`` wxyz quaternions (normalised here) to ``(..., 3, 3)`` rotation matrices: one
+    outer product and one ``(16, 9)`` product (:func:`_quadratic_form_map`) instead of ~25
+    elementwise operations (a planner call on one pair spent ~0.3 ms here)."""
     q = q / q.norm(dim=-1, keepdim=True).clamp_min(1e-12)
-    w, x, y, z = q.unbind(-1)
-    return torch.stack(
-        [
-            1 - 2 * (y * y + z * z), 2 * (x * y - w * z), 2 * (x * z + w * y),
-            2 * (x * y + w * z), 1 - 2 * (x * x + z * z), 2 * (y * z - w * x),
-            2 * (x * z - w * y), 2 * (y * z + w * x), 1 - 2 * (x * x + y * y),
-        ],
-        dim=-1,
-    ).reshape(*q.shape[:-1], 3, 3)
+    outer = (q[..., :, None] * q[..., None, :]).reshape(*q.shape[:-1], 16)
+    c = _QUAT_TO_MATRIX if _QUAT_TO_MATRIX.dtype == q.dtype and _QUAT_TO_MATRIX.device == q.device \
+        else _QUAT_TO_MATRIX.to(dtype=q.dtype, device=q.device)
+    return (outer @ c).reshape(*q.shape[:-1], 3, 3)
 
 
 def pair_features(points: torch.Tensor, starts: torch.Tensor, goals: torch.Tensor, with_pose: bool) -> tuple[torch.Tensor, torch.Tensor | None]:
@@ -353,9 +376,13 @@ class FactorisedNet:
     def __init__(self, model: ReachabilityNet) -> None:
         self.model = model
         self._version: tuple[int, ...] | None = None
+        self._tensors = tuple(itertools.chain(model.parameters(), model.buffers()))
+        """The model's tensors, listed once (walking the module tree took ~0.4 ms a call). The
+        folded weights follow every in-place change of them (optimizer steps, ``load_state_dict``);
+        a tensor *replaced* by a new object is not seen: build a new ``FactorisedNet`` then."""
 
     def _params_version(self) -> tuple[int, ...]:
-        return tuple(t._version for t in itertools.chain(self.model.parameters(), self.model.buffers()))
+        return tuple(t._version for t in self._tensors)
 
     def _refresh(self) -> None:
         v = self._params_version()
