@@ -31,28 +31,18 @@ WEAK_PALM_N = 0.05
 def sim_contacts(sim) -> tuple[np.ndarray, np.ndarray]:
     """Per finger the force-weighted mean position of its roller's contacts with the object and
     their mean normal (pointing from the roller into the object); NaN rows where there is none."""
-    import mujoco
-
-    obj = set(sim.object_geoms)
-    pos = np.full((len(sim.roller_geoms), 3), np.nan)
-    nrm = np.full((len(sim.roller_geoms), 3), np.nan)
-    f6 = np.zeros(6)
-    for k, roller in enumerate(sim.roller_geoms):
-        pts, weights, normals = [], [], []
-        for i in range(sim.data.ncon):
-            c = sim.data.contact[i]
-            g1, g2 = int(c.geom1), int(c.geom2)
-            if not ((g1 == roller and g2 in obj) or (g2 == roller and g1 in obj)):
-                continue
-            mujoco.mj_contactForce(sim.model, sim.data, i, f6)
-            pts.append(np.array(c.pos))
-            weights.append(abs(f6[0]) + 1e-12)
-            normals.append(np.array(c.frame[:3]) * (1.0 if g1 == roller else -1.0))  # MuJoCo: from geom1 to geom2
-        if pts:
-            w = np.array(weights)[:, None]
-            pos[k] = (np.array(pts) * w).sum(0) / w.sum()
-            n = (np.array(normals) * w).sum(0)
-            nrm[k] = n / np.linalg.norm(n)
+    n = len(sim.roller_geoms)
+    pos_sum, nrm_sum, weight = np.zeros((n, 3)), np.zeros((n, 3)), np.zeros(n)
+    for k, c, force, sign in sim.roller_object_contacts():
+        w = force + 1e-12  # a contact at zero force still counts as touching
+        pos_sum[k] += w * np.asarray(c.pos)
+        nrm_sum[k] += w * sign * np.asarray(c.frame[:3])
+        weight[k] += w
+    touching = weight > 0
+    pos = np.full((n, 3), np.nan)
+    nrm = np.full((n, 3), np.nan)
+    pos[touching] = pos_sum[touching] / weight[touching, None]
+    nrm[touching] = nrm_sum[touching] / np.linalg.norm(nrm_sum[touching], axis=1, keepdims=True)
     return pos, nrm
 
 
@@ -61,30 +51,24 @@ def trace_case(sim, obj: str, case: dict, kind: str, steps: int, config=None) ->
     (deg) between the controller's contact and the sim's, NaN where the sim has none."""
     from rg_common.geometry import Pose
     from rg_controller.core import ControllerConfig
-    from rg_controller.core.controller import init_state, step
-    from rg_controller.policy import contact_lost_flags, object_shape
+    from rg_controller.policy import AimAndRollPolicy
     from rg_lab.batch import EpisodeSpec, run_episode
 
-    cfg = config or ControllerConfig()
-    shape = object_shape(obj)
     g = case["goals"][kind]
-    goal = Pose.of(g["goal"]["pos_m"], g["goal"]["quat_wxyz"])
+    controller = AimAndRollPolicy(Pose.of(g["goal"]["pos_m"], g["goal"]["quat_wxyz"]), config or ControllerConfig(),
+                                  object_name=obj)
     log: dict = {"dist_mm": [], "angle_deg": [], "forces_n": []}
-    state = {"s": None, "done": False}
 
     def policy(obs):
-        if state["s"] is None:
-            state["s"] = init_state(np.asarray(obs.targets, dtype=float))
-        pose = Pose(tuple(obs.object_pos_m), tuple(obs.object_quat_wxyz))
-        targets, state["s"], info = step(cfg, obs.joint_positions, pose, goal, state["s"],
-                                         contact_lost=contact_lost_flags(obs), shape=shape)
+        targets = controller(obs)
+        info = controller.info
         # the sim's contacts at the state the controller has just seen
         pos, nrm = sim_contacts(sim)
         log["dist_mm"].append(1e3 * np.linalg.norm(np.asarray(info.contact_points) - pos, axis=1))
         cos = np.clip(np.sum(np.asarray(info.contact_normals) * nrm, axis=1), -1.0, 1.0)
         log["angle_deg"].append(np.degrees(np.arccos(cos)))
         log["forces_n"].append(np.asarray(obs.roller_forces_n, dtype=float).copy())
-        return None if info.termination.done else targets
+        return targets
 
     start = Pose.of(case["requested"]["pos_m"], case["requested"]["quat_wxyz"])
     traj = run_episode(sim, EpisodeSpec(obj, start, seed=case["sim_seed"], steps=steps), policy)

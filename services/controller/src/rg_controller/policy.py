@@ -15,7 +15,7 @@ import numpy as np
 from rg_common.contact_geometry import object_shape
 from rg_common.geometry import Pose
 
-from .core import ControllerConfig, ControllerState, Termination, init_state, step
+from .core import ControllerConfig, ControllerState, StepInfo, Termination, init_state, step
 from .core.execution import ExecutionConfig, WaypointRun
 
 CONTACT_FORCE_MIN_N = 0.05
@@ -39,6 +39,8 @@ class AimAndRollPolicy:
     """The held object (its known shape feeds the controller's contact geometry)."""
     state: ControllerState | None = None
     termination: Termination = Termination.RUNNING
+    info: StepInfo | None = None
+    """The last step's diagnostics (contacts, flags)."""
 
     @property
     def steps(self) -> int:
@@ -52,7 +54,7 @@ class AimAndRollPolicy:
         lost = contact_lost_flags(obs, self.use_contact_forces)
         targets, self.state, info = step(self.config, obs.joint_positions, pose, self.goal, self.state, contact_lost=lost,
                                               shape=self._shape)
-        self.termination = info.termination
+        self.info, self.termination = info, info.termination
         if info.termination.done:
             return None
         return targets

@@ -160,9 +160,10 @@ class HandSim:
         self.data.qvel[self._od:self._od + 6] = 0.0
 
     # ------------------------------------------------------------------ contacts and health
-    def roller_contacts(self) -> np.ndarray:
-        """Per finger (A, B, C, D): the normal force of its roller on the object (N)."""
-        out = np.zeros(len(hand.FINGERS))
+    def roller_object_contacts(self):
+        """Each contact between a roller and the object: (finger index, MuJoCo contact, normal
+        force in N, +1 when the roller is the contact's geom1 else -1: the sign that turns the
+        contact normal, which MuJoCo points from geom1 to geom2, into roller -> object)."""
         f6 = np.zeros(6)
         obj = set(self.object_geoms)
         for i in range(self.data.ncon):
@@ -171,7 +172,13 @@ class HandSim:
             for k, rg in enumerate(self.roller_geoms):
                 if (g1 == rg and g2 in obj) or (g2 == rg and g1 in obj):
                     mujoco.mj_contactForce(self.model, self.data, i, f6)
-                    out[k] += abs(f6[0])
+                    yield k, c, abs(float(f6[0])), 1.0 if g1 == rg else -1.0
+
+    def roller_contacts(self) -> np.ndarray:
+        """Per finger (A, B, C, D): the normal force of its roller on the object (N)."""
+        out = np.zeros(len(hand.FINGERS))
+        for k, _, force, _ in self.roller_object_contacts():
+            out[k] += force
         return out
 
     def warnings(self) -> dict[str, int]:

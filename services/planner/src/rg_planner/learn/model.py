@@ -146,9 +146,7 @@ def quat_to_matrix_torch(q: torch.Tensor) -> torch.Tensor:
     elementwise operations (a planner call on one pair spent ~0.3 ms here)."""
     q = q / q.norm(dim=-1, keepdim=True).clamp_min(1e-12)
     outer = (q[..., :, None] * q[..., None, :]).reshape(*q.shape[:-1], 16)
-    c = _QUAT_TO_MATRIX if _QUAT_TO_MATRIX.dtype == q.dtype and _QUAT_TO_MATRIX.device == q.device \
-        else _QUAT_TO_MATRIX.to(dtype=q.dtype, device=q.device)
-    return (outer @ c).reshape(*q.shape[:-1], 3, 3)
+    return (outer @ _QUAT_TO_MATRIX.to(dtype=q.dtype, device=q.device)).reshape(*q.shape[:-1], 3, 3)
 
 
 def pair_features(points: torch.Tensor, starts: torch.Tensor, goals: torch.Tensor, with_pose: bool) -> tuple[torch.Tensor, torch.Tensor | None]:
