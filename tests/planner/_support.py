@@ -9,9 +9,10 @@ from rg_common.geometry import Pose, quat_from_axis_angle, quat_mul, random_quat
 from rg_common.hand import WORKSPACE_HALF_EXTENT_M
 from rg_planner.core import PlannerConfig
 
-FAST = PlannerConfig(restarts=1, robust_copies=0, timeout_s=60.0, direct_connect_first=False, shortcut=False)
-"""Algorithm 1 as written (no direct check, no shortcut), one tree, no robustness copies: what
-most tests need, and fast."""
+FAST = PlannerConfig(restarts=1, robust_copies=0, timeout_s=60.0, direct_connect_first=False, shortcut=False,
+                     cut_at_first_failure=True, midpoint_candidates=0)
+"""Algorithm 1 as written (no direct check, no midpoint paths, expansions cut at their first
+failure, no shortcut), one tree, no robustness copies: what most tests need, and fast."""
 
 
 class FakeClock:

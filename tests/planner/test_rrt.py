@@ -389,3 +389,77 @@ def test_shortcut_robust_copies_never_lower_the_ranking_minimum():
     assert a.found and b.found and len(b.waypoints) <= len(a.waypoints)
     assert min(b.edge_scores) >= min(a.edge_scores)
     assert all(s > cfg.threshold for s in b.nominal_edge_scores)
+
+
+def test_a_restarts_tree_does_not_depend_on_how_many_restarts_are_allowed():
+    """Restart i draws from child i of the query seed (SeedSequence(seed).spawn(n)[i], made when
+    needed): the trees of a 2-restart plan are the first two of a 50-restart plan."""
+    start, goal = cube_quarter_turn()
+    cfg = dataclasses.replace(FAST, max_iterations=3)
+    few = plan(start, goal, REACH, None, dataclasses.replace(cfg, restarts=2), seed=5, clock=FakeClock())
+    many = plan(start, goal, REACH, None, dataclasses.replace(cfg, restarts=50), seed=5, clock=FakeClock())
+    assert len(many.restarts) == 50
+    for a, b in zip(few.traces, many.traces[:2]):
+        np.testing.assert_array_equal(a.poses, b.poses)
+    assert not np.array_equal(many.traces[0].poses, many.traces[1].poses)
+
+
+class BandScorer:
+    """Reachable (1) iff the rotation lies in [lo, hi]; a classifier that is not monotone along a
+    ray: short steps fail where longer ones pass."""
+
+    def __init__(self, lo_rad: float, hi_rad: float) -> None:
+        self.lo, self.hi = lo_rad, hi_rad
+
+    def score(self, cloud, starts, goals):
+        a = quat_angle_between_rows(np.asarray(starts), np.asarray(goals))
+        return ((a >= self.lo) & (a <= self.hi)).astype(float)
+
+
+def quat_angle_between_rows(a: np.ndarray, b: np.ndarray) -> np.ndarray:
+    d = np.abs(np.sum(a[:, 3:] * b[:, 3:], axis=1))
+    return 2.0 * np.arccos(np.clip(d, 0.0, 1.0))
+
+
+def test_without_the_cut_an_expansion_keeps_the_steps_past_a_rejected_one():
+    """One iteration toward the goal (p_goal = 1) of a 150 degree pure rotation: the rotation
+    direction's steps are 11, 22, ... 110, 120 deg (the extension limit); with a classifier that accepts only 30-60 deg,
+    Algorithm 1's cut keeps none of them, every-step scoring keeps exactly the 33, 44, 55 deg steps
+    (each an edge from the root). The weighted direction is the same ray and the translation
+    direction does not move, so those three poses come twice (weighted first); none connects to
+    the goal (95-117 deg away)."""
+    start, goal = Pose.identity(), Pose.of((0.0, 0.0, 0.0), quat_from_axis_angle([0, 0, 1], math.radians(150)))
+    band = BandScorer(math.radians(30.0), math.radians(60.0))
+    one = dataclasses.replace(FAST, max_iterations=1, p_goal=1.0)
+    cut = plan(start, goal, band, None, one, seed=0)
+    assert not cut.found and len(cut.trace) == 1
+    keep = plan(start, goal, band, None, dataclasses.replace(one, cut_at_first_failure=False), seed=0)
+    tr = keep.trace
+    assert not keep.found and np.all(tr.parents[1:] == 0)
+    angles = np.degrees(quat_angle_between_rows(np.repeat(tr.poses[:1], len(tr) - 1, 0), tr.poses[1:]))
+    np.testing.assert_allclose(angles, [33.0, 44.0, 55.0] * 2, atol=1e-9)
+
+
+def test_midpoint_candidates_find_the_two_edge_path_when_half_the_motion_is_reachable():
+    """REACH accepts turns below 40 deg: a 70 degree turn fails as one edge, and its middle pose
+    (35 deg from both ends, the first candidate) makes a two-edge path without a tree; a
+    170 degree turn has no such path (one of two edges always turns >= 85 deg) and is searched."""
+    start = Pose.identity()
+    goal = Pose.of((0.004, 0.0, 0.0), quat_from_axis_angle([0, 1, 0], math.radians(70)))
+    cfg = dataclasses.replace(FAST, direct_connect_first=True, midpoint_candidates=8)
+    rec = RecordingScorer(REACH)
+    r = plan(start, goal, rec, None, cfg, seed=0)
+    assert r.found and len(r.waypoints) == 3 and r.iterations == 0 and rec.batches == [1, 16]
+    mid = r.waypoints[1]
+    np.testing.assert_allclose(mid.position, [0.002, 0.0, 0.0], atol=1e-12)
+    assert quat_angle_between(start.quat, mid.quat) == pytest.approx(math.radians(35), abs=1e-9)
+    assert quat_angle_between(mid.quat, goal.quat) == pytest.approx(math.radians(35), abs=1e-9)
+    assert_valid_path(r, start, goal)
+    far = Pose.of((0.004, 0.0, 0.0), quat_from_axis_angle([0, 1, 0], math.radians(170)))
+    r = plan(start, far, REACH, None, cfg, seed=0)
+    assert r.iterations > 0  # the midpoints failed: a tree was grown
+    assert_valid_path(r, start, far)
+    off = plan(start, goal, REACH, None, dataclasses.replace(cfg, midpoint_candidates=0), seed=0)
+    assert off.iterations > 0
+    with pytest.raises(ValueError):
+        PlannerConfig(midpoint_candidates=-1)

@@ -59,10 +59,35 @@ class PlannerConfig:
     20: a goal the controller reaches alone needs no waypoints; 1 pair). False: Algorithm 1 as
     written (its shortest path is 2 edges, matching their code's accepted path lengths of 2..8;
     their code does check but then discards 1-edge paths)."""
+    cut_at_first_failure: bool = False
+    """Algorithm 1 (lines 12-13): an expansion direction stops at its first step the classifier
+    rejects (and, with ``feasible_steps``, at its first step the hand cannot hold). False (ours,
+    issue 20): every step is its own star edge p_near -> step, scored, kept when above the
+    threshold (and graspable), whatever the steps before it scored. The classifier is not
+    monotone along a ray: on the edges RRTConnect found for the open cube, the first 6 mm /
+    11 deg step scored 0.62 where the whole 71 deg / 30 mm edge scored 0.84, and another edge
+    dipped to 0.72 half-way between 0.85 and 0.89, so the cut threw away edges the classifier
+    accepts. Tuning pairs (benchmarks/bench_ompl.py pairs, seed 1, 2 s, the first path):
+    found open cube 35 -> 43, mug 39 -> 46, rectangular 50 -> 50 of 50 (RRTConnect 45, 46, 50);
+    median time 388 -> 114, 113 -> 61, 25 -> 19 ms. With True, ``first_steps`` saves pairs."""
+    midpoint_candidates: int = 4
+    """After the direct edge (``direct_connect_first``) fails, and before any tree: the two-edge
+    paths start -> m -> goal via this many graspable poses m around the middle of the motion
+    (``rrt._midpoints``), scored in one call; the first with the best lower edge score is taken
+    when both its edges clear the threshold (ours, issue 20: an easy query, the rectangular's
+    median one, then needs no search). Tuning pairs as above, with ``cut_at_first_failure``
+    False: 8 candidates: median time open cube 114 -> 113 ms, mug 61 -> 62, rectangular
+    19 -> 7.9 ms, the same found counts; 16: rectangular 15 ms (more pairs in the call); 2 / 4 /
+    6: rectangular 5.0 / 4.9-5.2 / 6.2 ms, mug 61 / 59-61 / 53 ms (repeats of one setting vary
+    by ~3 ms). 0: off."""
+    midpoint_spread_pos_m: float = 0.005
+    midpoint_spread_rot_rad: float = math.radians(30.0)
+    """Midpoint candidates after the first (the exact middle) are moved by up to this per axis
+    and turned about a random axis by up to this angle."""
     feasible_steps: bool = True
-    """With a ``feasible`` test given to ``plan``: each expansion direction is also cut at its
-    first step the hand cannot grasp, so every tree node, hence every waypoint, is a feasible
-    grasp (ours, issue 13 item 2; only the random candidates were filtered before, and 40 of the
+    """With a ``feasible`` test given to ``plan``: steps the hand cannot grasp are not added
+    (with ``cut_at_first_failure`` the direction is cut there), so every tree node, hence every
+    waypoint, is a feasible grasp (ours, issue 13 item 2; only the random candidates were filtered before, and 40 of the
     104 intermediate waypoints of the committed ablation plans, made without any filter, were
     poses the open hand cannot hold). False: candidates only."""
     shortcut: bool = True
@@ -141,6 +166,7 @@ class PlannerConfig:
         count("max_iterations", 1)
         count("restarts", 1)
         count("robust_copies", 0)
+        count("midpoint_candidates", 0)
         if self.stop_after_found is not None:
             count("stop_after_found", 1)
         if self.first_steps is not None:
@@ -149,7 +175,7 @@ class PlannerConfig:
             count("max_path_edges", 1)
         if not (math.isfinite(self.goal_tolerance) and self.goal_tolerance >= 0):
             raise ValueError(f"PlannerConfig.goal_tolerance must be >= 0, got {self.goal_tolerance!r}")
-        for name in ("robust_pos_m", "robust_rot_rad"):
+        for name in ("robust_pos_m", "robust_rot_rad", "midpoint_spread_pos_m", "midpoint_spread_rot_rad"):
             v = getattr(self, name)
             if not (math.isfinite(v) and v >= 0):
                 raise ValueError(f"PlannerConfig.{name} must be >= 0, got {v!r}")

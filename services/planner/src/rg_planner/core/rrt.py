@@ -12,19 +12,22 @@ One tree per restart:
         if rho(p_cand, goal) > rho(p_near, goal): with probability P_rej, continue
         for d in (weighted, rotation, translation):  targets (X_c, R_c), (X_n, R_c), (X_c, R_n)
             steps l = 1.. of fixed size toward the target (at most 70 mm / 120 deg, never past it)
-            add each p_new with F(p_near, p_new) > thresh as a child of p_near (star), stop at
-            the first one that fails
+            add each p_new with F(p_near, p_new) > thresh as a child of p_near (star); Algorithm 1
+            stops at the first one that fails (``cut_at_first_failure``; by default every step is
+            scored and kept on its own score: the classifier is not monotone along a ray)
             each added p_new: if F(p_new, goal) > thresh: return path root .. p_near, p_new, goal
 
-Classifier batching: all steps of one direction are scored in one call and cut at the first
-failure; the goal checks of all nodes the iteration added are scored in one call at its end,
-and the first success in Algorithm 1's order (direction, then step) wins, with the nodes after
-it dropped, so the tree and the path are what the sequential algorithm gives. At most
-``len(directions) + 1`` calls per iteration (2 with ``batch_directions``).
+Classifier batching: all steps of an expansion are scored in one call (with the cut: each
+direction's first ``first_steps``, then the rest of those that passed); the goal checks of all
+nodes the iteration added are scored in one call at its end, and the first success in
+Algorithm 1's order (direction, then step) wins, with the nodes after it dropped, so the tree
+and the path are what the sequential algorithm gives. At most ``len(directions) + 1`` calls per
+iteration (2 with ``batch_directions`` and without the cut).
 
 Where the paper leaves room (see PlannerConfig for the values):
 - a direct start -> goal check before the loop (Algorithm 1 has none; ``direct_connect_first``,
-  on by default since issue 20) and the found path shortcut where the classifier allows
+  on by default since issue 20), then two-edge paths via a few poses around the middle of the
+  motion (``midpoint_candidates``), and the found path shortcut where the classifier allows
   (``shortcut``; not in Algorithm 1 either);
 - a rejected candidate uses up its iteration (line 8 is ``continue``), although the text says
   "resample";
@@ -54,7 +57,18 @@ from rg_planner.core.config import (
     DIRECTION_WEIGHTED,
     PlannerConfig,
 )
-from rg_common.quat import POS, POSE_DIM, QUAT, quat_angle_many, random_quat_many, slerp_many, weighted_distance
+from rg_common.quat import (
+    POS,
+    POSE_DIM,
+    QUAT,
+    quat_angle_many,
+    quat_from_axis_angle_many,
+    quat_mul_many,
+    random_quat_many,
+    random_unit_vectors,
+    slerp_many,
+    weighted_distance,
+)
 from rg_planner.core.scorer import Scorer
 
 Clock = Callable[[], float]
@@ -72,6 +86,8 @@ _INITIAL_CAPACITY = 256
 ROOT_PARENT = -1
 _SHORTCUT_STREAM = 0x5C
 """Random stream (beside the query seed) for the robust copies of shortcut edges."""
+_MIDPOINT_STREAM = 0x3D
+"""Random stream (beside the query seed) for the midpoint candidates."""
 
 
 # ------------------------------------------------------------------------------ results
@@ -381,6 +397,45 @@ class _FeasibleCandidates:
         return None
 
 
+def _candidates(feasible: Feasible | None, half: np.ndarray, rng: np.random.Generator) -> Callable[[], np.ndarray | None]:
+    """Random candidates: uniform in the box and on SO(3), only feasible ones when ``feasible`` is
+    given (None when none was found in ``FEASIBLE_MAX_BATCHES`` batches)."""
+    if feasible is None:
+        return lambda: np.concatenate([rng.uniform(-half, half), random_quat(rng)])
+    return _FeasibleCandidates(feasible, half, rng).next
+
+
+def _expand(near: np.ndarray, cand: np.ndarray, score: _CountingScorer, cfg: PlannerConfig,
+            feasible: Feasible | None) -> tuple[np.ndarray, np.ndarray]:
+    """EXPAND (Algorithm 1 lines 10-13): the star children of ``near`` toward ``cand`` and their
+    edge scores, ``(m, 7)`` poses in Algorithm 1's order (direction, then step).
+
+    With ``cut_at_first_failure`` each direction stops at its first step scored at most the
+    threshold (Algorithm 1) and, with ``feasible_steps``, at its first step the hand cannot hold.
+    Without it (the default) every step is its own edge ``near -> step``: each one scored above
+    the threshold is kept, and with ``feasible_steps`` each one the hand can hold."""
+    steps = [direction_steps(near, cand, d, cfg) for d in cfg.directions]
+    steps = [s for s in steps if s.shape[0]]
+    if not steps:
+        return np.empty((0, POSE_DIM)), np.empty(0)
+    check_held = feasible is not None and cfg.feasible_steps
+    if not cfg.cut_at_first_failure:
+        flat = np.vstack(steps)
+        flat_scores = score(np.broadcast_to(near, flat.shape).copy(), flat)
+        keep = flat_scores > cfg.threshold
+        if check_held and keep.any():
+            keep[keep] = np.asarray(feasible(flat[keep]), dtype=bool).reshape(-1)
+        return flat[keep], flat_scores[keep]
+    step_scores = _score_steps(near, steps, score, cfg)
+    cuts = [_cut(sc, cfg.threshold) for sc in step_scores]
+    if check_held:  # and at the first step the hand cannot hold
+        held = np.asarray(feasible(np.vstack(steps)), dtype=bool).reshape(-1)
+        ends = np.cumsum([s.shape[0] for s in steps])
+        cuts = [min(c, _leading(h)) for c, h in zip(cuts, np.split(held, ends[:-1]))]
+    kept = [(s[:c], sc[:c]) for s, sc, c in zip(steps, step_scores, cuts)]
+    return np.vstack([p for p, _ in kept]), np.concatenate([sc for _, sc in kept])
+
+
 def _search(start: np.ndarray, goal: np.ndarray, score: _CountingScorer, cfg: PlannerConfig,
             rng: np.random.Generator, clock: Clock, deadline: float, feasible: Feasible | None = None) -> _Run:
     run = _Run()
@@ -415,22 +470,16 @@ def _search(start: np.ndarray, goal: np.ndarray, score: _CountingScorer, cfg: Pl
         return cfg.max_path_edges is None or depth_of_parent + extra <= cfg.max_path_edges
 
     expanded_toward_goal: set[int] = set()
-    pool = _FeasibleCandidates(feasible, half, rng) if feasible is not None else None
+    draw = _candidates(feasible, half, rng)
     for k in range(1, cfg.max_iterations + 1):
         if clock() >= deadline:
             run.timed_out = True
             break
         run.iterations = k
         to_goal = rng.random() < cfg.p_goal
-        if to_goal:
-            cand = goal
-        elif feasible is None:
-            cand = np.concatenate([rng.uniform(-half, half), random_quat(rng)])
-        else:
-            drawn = pool.next()
-            if drawn is None:  # no feasible pose in FEASIBLE_MAX_BATCHES batches: the iteration is spent
-                continue
-            cand = drawn
+        cand = goal if to_goal else draw()
+        if cand is None:  # no feasible pose in FEASIBLE_MAX_BATCHES batches: the iteration is spent
+            continue
         near_i = tree.nearest(cand, cfg)
         near = tree.poses[near_i].copy()
         farther = not to_goal and cfg.p_reject > 0.0 and rho_to_goal(cand) > rho_to_goal(near)
@@ -442,20 +491,7 @@ def _search(start: np.ndarray, goal: np.ndarray, score: _CountingScorer, cfg: Pl
                 continue
             expanded_toward_goal.add(near_i)
 
-        # --- expansion: star children of p_near, each direction cut at its first failure
-        steps = [direction_steps(near, cand, d, cfg) for d in cfg.directions]
-        steps = [s for s in steps if s.shape[0]]
-        if not steps:
-            continue
-        step_scores = _score_steps(near, steps, score, cfg)
-        cuts = [_cut(sc, thr) for sc in step_scores]
-        if feasible is not None and cfg.feasible_steps:  # and at the first step the hand cannot hold
-            held = np.asarray(feasible(np.vstack(steps)), dtype=bool).reshape(-1)
-            ends = np.cumsum([s.shape[0] for s in steps])
-            cuts = [min(c, _leading(h)) for c, h in zip(cuts, np.split(held, ends[:-1]))]
-        kept = [(s[:c], sc[:c]) for s, sc, c in zip(steps, step_scores, cuts)]
-        new = np.vstack([p for p, _ in kept])
-        new_scores = np.concatenate([sc for _, sc in kept])
+        new, new_scores = _expand(near, cand, score, cfg, feasible)
         if new.shape[0] == 0:
             continue
 
@@ -594,18 +630,42 @@ def _rank_key(scores: np.ndarray, index: int) -> tuple[float, int, int]:
     return (-float(scores.min()), int(scores.shape[0]), index)
 
 
-def _one_edge(start: Pose, goal: Pose, start_row: np.ndarray, goal_row: np.ndarray, edge_score: float,
-              calls: int, elapsed_s: float) -> PlanResult:
-    """The 1-edge path start -> goal (no tree search), as a result."""
-    poses = np.vstack([start_row, goal_row])
-    trace = TreeTrace(poses, np.array([ROOT_PARENT, 0]), np.array([math.nan, edge_score]),
-                      np.zeros(2, dtype=np.int64), np.array([0, 1]), (0, 1))
-    stats = RestartStats(index=0, found=True, iterations=0, nodes=1, rejections=0, scorer_calls=calls,
-                         pairs_scored=calls, edges=1, min_edge_score=edge_score, timed_out=False)
-    return PlanResult(found=True, waypoints=(start, goal), edge_scores=(edge_score,),
-                      nominal_edge_scores=(edge_score,), iterations=0, nodes=1, planning_time_s=elapsed_s,
-                      scorer_calls=calls, pairs_scored=calls, timed_out=False, best_restart=0,
+def _without_search(start: Pose, goal: Pose, rows: np.ndarray, edge_scores: list[float], calls: int, pairs: int,
+                    elapsed_s: float) -> PlanResult:
+    """A path found before any tree search (the direct edge, or two edges via a midpoint), as a
+    result: ``rows`` start .. goal, a chain in the trace."""
+    n = rows.shape[0]
+    trace = TreeTrace(rows.copy(), np.arange(-1, n - 1), np.array([math.nan, *edge_scores]),
+                      np.zeros(n, dtype=np.int64), np.arange(n), tuple(range(n)))
+    stats = RestartStats(index=0, found=True, iterations=0, nodes=n - 1, rejections=0, scorer_calls=calls,
+                         pairs_scored=pairs, edges=n - 1, min_edge_score=min(edge_scores), timed_out=False)
+    middle = tuple(Pose.of(r[POS], r[QUAT]) for r in rows[1:-1])
+    return PlanResult(found=True, waypoints=(start,) + middle + (goal,), edge_scores=tuple(edge_scores),
+                      nominal_edge_scores=tuple(edge_scores), iterations=0, nodes=n - 1, planning_time_s=elapsed_s,
+                      scorer_calls=calls, pairs_scored=pairs, timed_out=False, best_restart=0,
                       restarts=(stats,), traces=(trace,))
+
+
+def _midpoints(start: np.ndarray, goal: np.ndarray, cfg: PlannerConfig, rng: np.random.Generator,
+               feasible: Feasible | None) -> np.ndarray:
+    """Up to ``midpoint_candidates`` poses around the middle of start -> goal (the position
+    average and the slerp half-way orientation first, then that pose turned about a random axis
+    by up to ``midpoint_spread_rot_rad`` and moved by up to ``midpoint_spread_pos_m`` per axis,
+    inside the box), only ones ``feasible`` accepts (4 drawn per candidate asked), ``(m, 7)``."""
+    n = cfg.midpoint_candidates
+    half = np.asarray(cfg.workspace_half_extent_m, dtype=float)
+    k = 4 * n
+    mid_quat = slerp_many(start[QUAT], goal[QUAT], np.array([0.5]))[0]
+    angles = rng.uniform(0.0, cfg.midpoint_spread_rot_rad, k)
+    shifts = rng.uniform(-cfg.midpoint_spread_pos_m, cfg.midpoint_spread_pos_m, (k, 3))
+    angles[0], shifts[0] = 0.0, 0.0
+    rows = np.empty((k, POSE_DIM))
+    rows[:, POS] = np.clip(0.5 * (start[POS] + goal[POS]) + shifts, -half, half)
+    rows[:, QUAT] = quat_mul_many(quat_from_axis_angle_many(random_unit_vectors(rng, k), angles),
+                                  np.broadcast_to(mid_quat, (k, 4)))
+    if feasible is not None:
+        rows = rows[np.asarray(feasible(rows), dtype=bool).reshape(-1)]
+    return rows[:n]
 
 
 # ------------------------------------------------------------------------------ entry point
@@ -635,17 +695,32 @@ def plan(start: Pose, goal: Pose, scorer: Scorer, cloud: Any = None, config: Pla
                                cfg.metric_pos_scale_m, cfg.metric_rot_scale)) <= cfg.goal_tolerance:
         # no motion: score 1 by definition (the classifier never saw such pairs; data generation
         # skips pairs already within tolerance)
-        return _one_edge(start, goal, start_row, goal_row, 1.0, 0, float(clock() - t0))
+        return _without_search(start, goal, np.vstack([start_row, goal_row]), [1.0], 0, 0, float(clock() - t0))
     if cfg.direct_connect_first:  # not in Algorithm 1
         direct = float(counter(start_row[None, :], goal_row[None, :])[0])
         if direct > cfg.threshold:
-            return _one_edge(start, goal, start_row, goal_row, direct, 1, float(clock() - t0))
+            return _without_search(start, goal, np.vstack([start_row, goal_row]), [direct], 1, 1, float(clock() - t0))
+    if cfg.midpoint_candidates:  # not in Algorithm 1 either: the best two-edge path via a midpoint
+        mids = _midpoints(start_row, goal_row, cfg, np.random.default_rng([int(seed), _MIDPOINT_STREAM]), feasible)
+        m = mids.shape[0]
+        if m:
+            both = counter(np.vstack([np.broadcast_to(start_row, mids.shape), mids]),
+                           np.vstack([mids, np.broadcast_to(goal_row, mids.shape)]))
+            worst = np.minimum(both[:m], both[m:])
+            b = int(np.argmax(worst))  # the first of the best
+            if worst[b] > cfg.threshold:
+                return _without_search(start, goal, np.vstack([start_row, mids[b], goal_row]),
+                                       [float(both[b]), float(both[m + b])], counter.calls, counter.pairs,
+                                       float(clock() - t0))
     runs: list[_Run] = []
     robust_seqs: list[np.random.SeedSequence] = []
     counts: list[tuple[int, int]] = []
-    for i, child in enumerate(np.random.SeedSequence(int(seed)).spawn(cfg.restarts)):
+    for i in range(cfg.restarts):
         if i > 0 and clock() >= deadline:
             break
+        # = SeedSequence(seed).spawn(restarts)[i], made when needed (spawning 1000 children up
+        # front cost ~8 ms per query, a third of an anytime query's median on the rectangular)
+        child = np.random.SeedSequence(int(seed), spawn_key=(i,))
         calls0, pairs0 = counter.calls, counter.pairs
         search_seq, robust_seq = child.spawn(2)
         run = _search(start_row, goal_row, counter, cfg, np.random.default_rng(search_seq), clock, deadline, feasible)
