@@ -206,8 +206,12 @@ def test_args_map_onto_the_configs():
     assert default.feasible_candidates and default.planner.batch_directions
     off = service_config_from_args(p.parse_args(["--no-feasible-candidates", "--no-batch-directions"]))
     assert not off.feasible_candidates and not off.planner.batch_directions
+    alg1 = service_config_from_args(p.parse_args(["--cut-at-first-failure", "--midpoints", "0", "--no-direct-first"]))
+    assert alg1.planner.cut_at_first_failure and alg1.planner.midpoint_candidates == 0
+    assert not alg1.planner.direct_connect_first and not default.planner.cut_at_first_failure
     assert p.parse_args(["--torch-threads", "2"]).torch_threads == 2 and p.parse_args([]).torch_threads == 1
-    for bad in (["--workers", "0"], ["--restarts", "0"], ["--max-timeout-s", "-1"], ["--trace-max-nodes", "3"]):
+    for bad in (["--workers", "0"], ["--restarts", "0"], ["--max-timeout-s", "-1"], ["--trace-max-nodes", "3"],
+                ["--midpoints", "-1"]):
         with pytest.raises(ValueError):
             service_config_from_args(p.parse_args(bad))
 

@@ -251,6 +251,13 @@ def add_args(p: argparse.ArgumentParser) -> None:
     g.add_argument("--direct-first", action=argparse.BooleanOptionalAction, default=PlannerConfig().direct_connect_first,
                    help="score start -> goal first and answer the 1-edge path when it is reachable (not in Algorithm 1; "
                         "default: on)")
+    g.add_argument("--midpoints", type=int, default=PlannerConfig().midpoint_candidates, metavar="N",
+                   help="when the direct edge fails: try two-edge paths via N graspable poses around the middle of the "
+                        "motion before growing trees (not in Algorithm 1; 0: off; default: %(default)s)")
+    g.add_argument("--cut-at-first-failure", action=argparse.BooleanOptionalAction,
+                   default=PlannerConfig().cut_at_first_failure,
+                   help="stop an expansion direction at its first step rated unreachable, as Algorithm 1 does (default: "
+                        "off: every step is its own edge from the nearest node, kept on its own score)")
     g.add_argument("--shortcut", action=argparse.BooleanOptionalAction, default=PlannerConfig().shortcut,
                    help="skip the found path's waypoints whose bypassing edge is rated reachable and no worse than the "
                         "edges it replaces (not in Algorithm 1; default: on)")
@@ -268,15 +275,16 @@ def add_args(p: argparse.ArgumentParser) -> None:
     g.add_argument("--feasibility-check", action=argparse.BooleanOptionalAction, default=True,
                    help="refuse goals of a named object the hand could not hold (reply_err infeasible_pose; default: on)")
     g.add_argument("--feasible-candidates", action=argparse.BooleanOptionalAction, default=True,
-                   help="known objects: draw RRT candidates only among grasp-feasible poses and stop every expansion at "
-                        "its first step the hand cannot hold (default: on)")
+                   help="known objects: draw RRT candidates only among grasp-feasible poses and add no tree step the "
+                        "hand cannot hold (default: on)")
 
 
 def service_config_from_args(args: argparse.Namespace) -> ServiceConfig:
     """Raises ValueError with the offending option's message."""
     planner = replace(PlannerConfig(), restarts=args.restarts, robust_copies=ROBUST_COPIES_ON if args.robust else 0,
                       threshold=args.threshold, batch_directions=args.batch_directions,
-                      direct_connect_first=args.direct_first, shortcut=args.shortcut)
+                      direct_connect_first=args.direct_first, shortcut=args.shortcut,
+                      midpoint_candidates=args.midpoints, cut_at_first_failure=args.cut_at_first_failure)
     return ServiceConfig(workers=args.workers, max_timeout_s=args.max_timeout_s, trace_max_nodes=args.trace_max_nodes,
                          publish_events=not args.no_events, check_feasibility=args.feasibility_check, planner=planner,
                          feasible_candidates=args.feasible_candidates)
