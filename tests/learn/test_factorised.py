@@ -152,7 +152,8 @@ def test_planner_with_the_shipped_model_unchanged_by_the_speed_ups():
     plain = registry.load_scorer("unified", factorised=False)
     start = Pose.of([0, 0, 0], [1, 0, 0, 0])
     goal = Pose.of([0.004, -0.003, 0.002], [math.cos(math.pi / 4), 0, 0, math.sin(math.pi / 4)])
-    cfg = dataclasses.replace(PlannerConfig(), restarts=4, direct_connect_first=False, shortcut=False)
+    cfg = dataclasses.replace(PlannerConfig(), restarts=4, direct_connect_first=False, shortcut=False,
+                              midpoint_candidates=0, cut_at_first_failure=True)
     ref_cfg = dataclasses.replace(cfg, batch_directions=False, first_steps=None, reuse_scores=False, robust_pruning=False)
     for seed in (0, 1):
         a = plan(start, goal, fast, "cube", cfg, seed=seed)
