@@ -461,5 +461,7 @@ def test_midpoint_candidates_find_the_two_edge_path_when_half_the_motion_is_reac
     assert_valid_path(r, start, far)
     off = plan(start, goal, REACH, None, dataclasses.replace(cfg, midpoint_candidates=0), seed=0)
     assert off.iterations > 0
+    one = plan(start, goal, REACH, None, dataclasses.replace(cfg, max_path_edges=1, max_iterations=20), seed=0)
+    assert not one.found and one.iterations > 0  # a two-edge path would break the limit
     with pytest.raises(ValueError):
         PlannerConfig(midpoint_candidates=-1)

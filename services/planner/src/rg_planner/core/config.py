@@ -74,8 +74,9 @@ class PlannerConfig:
     """After the direct edge (``direct_connect_first``) fails, and before any tree: the two-edge
     paths start -> m -> goal via this many graspable poses m around the middle of the motion
     (``rrt._midpoints``), scored in one call; the first with the best lower edge score is taken
-    when both its edges clear the threshold (ours, issue 20: an easy query, the rectangular's
-    median one, then needs no search). Tuning pairs as above, with ``cut_at_first_failure``
+    when both its edges clear the threshold, on their nominal scores as the direct edge is (ours,
+    issue 20: an easy query, the rectangular's median one, then needs no search; not with
+    ``max_path_edges`` 1). Tuning pairs as above, with ``cut_at_first_failure``
     False: 8 candidates: median time open cube 114 -> 113 ms, mug 61 -> 62, rectangular
     19 -> 7.9 ms, the same found counts; 16: rectangular 15 ms (more pairs in the call); 2 / 4 /
     6: rectangular 5.0 / 4.9-5.2 / 6.2 ms, mug 61 / 59-61 / 53 ms (repeats of one setting vary

@@ -671,7 +671,9 @@ def _midpoints(start: np.ndarray, goal: np.ndarray, cfg: PlannerConfig, rng: np.
 # ------------------------------------------------------------------------------ entry point
 def plan(start: Pose, goal: Pose, scorer: Scorer, cloud: Any = None, config: PlannerConfig | None = None,
          seed: int = 0, clock: Clock = time.monotonic, feasible: Feasible | None = None) -> PlanResult:
-    """Plan a waypoint path from ``start`` to ``goal`` (grasp frame) with Algorithm 1.
+    """Plan a waypoint path from ``start`` to ``goal`` (grasp frame) with Algorithm 1 (after the
+    direct edge and the midpoint candidates when the config asks for them; see the module
+    docstring for where the defaults depart from Algorithm 1).
 
     ``cloud`` is passed to ``scorer.score`` untouched. ``seed`` (>= 0) fixes every random draw:
     restart ``i`` uses ``SeedSequence(seed).spawn(restarts)[i]``, so the same seed, config and
@@ -700,7 +702,8 @@ def plan(start: Pose, goal: Pose, scorer: Scorer, cloud: Any = None, config: Pla
         direct = float(counter(start_row[None, :], goal_row[None, :])[0])
         if direct > cfg.threshold:
             return _without_search(start, goal, np.vstack([start_row, goal_row]), [direct], 1, 1, float(clock() - t0))
-    if cfg.midpoint_candidates:  # not in Algorithm 1 either: the best two-edge path via a midpoint
+    two_edges_allowed = cfg.max_path_edges is None or cfg.max_path_edges >= 2
+    if cfg.midpoint_candidates and two_edges_allowed:  # not in Algorithm 1 either: the best two-edge path via a midpoint
         mids = _midpoints(start_row, goal_row, cfg, np.random.default_rng([int(seed), _MIDPOINT_STREAM]), feasible)
         m = mids.shape[0]
         if m:
