@@ -9,6 +9,7 @@ import numpy as np
 import pytest
 from rg_common.geometry import Pose, quat_angle_between, quat_from_axis_angle
 from rg_common.hand import in_workspace
+from rg_common.quat import quat_angle_many
 from rg_planner.core import (
     ConstantScorer,
     PlannerConfig,
@@ -412,13 +413,8 @@ class BandScorer:
         self.lo, self.hi = lo_rad, hi_rad
 
     def score(self, cloud, starts, goals):
-        a = quat_angle_between_rows(np.asarray(starts), np.asarray(goals))
+        a = quat_angle_many(np.asarray(starts)[:, 3:], np.asarray(goals)[:, 3:])
         return ((a >= self.lo) & (a <= self.hi)).astype(float)
-
-
-def quat_angle_between_rows(a: np.ndarray, b: np.ndarray) -> np.ndarray:
-    d = np.abs(np.sum(a[:, 3:] * b[:, 3:], axis=1))
-    return 2.0 * np.arccos(np.clip(d, 0.0, 1.0))
 
 
 def test_without_the_cut_an_expansion_keeps_the_steps_past_a_rejected_one():
@@ -436,7 +432,7 @@ def test_without_the_cut_an_expansion_keeps_the_steps_past_a_rejected_one():
     keep = plan(start, goal, band, None, dataclasses.replace(one, cut_at_first_failure=False), seed=0)
     tr = keep.trace
     assert not keep.found and np.all(tr.parents[1:] == 0)
-    angles = np.degrees(quat_angle_between_rows(np.repeat(tr.poses[:1], len(tr) - 1, 0), tr.poses[1:]))
+    angles = np.degrees(quat_angle_many(tr.poses[0, 3:], tr.poses[1:, 3:]))
     np.testing.assert_allclose(angles, [33.0, 44.0, 55.0] * 2, atol=1e-9)
 
 
