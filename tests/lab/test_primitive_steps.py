@@ -42,7 +42,7 @@ def test_primitive_steps_in_the_sim():
     unwanted motion above the issue's targets."""
     rows = []
     for obj in ps.OBJECTS:
-        (case,) = ps.draw_cases(obj, 1, SEED, math.radians(11), 0.006)
+        (case,) = ps.draw_cases(obj, 1, SEED, math.radians(11), 0.006, screen="sim")  # the cases the count was set on
         for kind in ps.KINDS:
             row = ps.run_case(case, kind, {}, math.radians(11), 0.006)
             assert row["grasp_ok"] and row["healthy"]
@@ -50,6 +50,26 @@ def test_primitive_steps_in_the_sim():
     assert sum(r["success"] for r in rows) >= 11, [(r["key"], r["termination"]) for r in rows]
     assert np.median([r["unwanted_mm"] for r in rows]) < 2.0
     assert np.median([r["unwanted_deg"] for r in rows]) < 3.0
+
+
+def test_drawn_cases_pass_the_shared_feasibility_test_and_the_sims_grasp():
+    """The default screen: every start (as requested) and every goal passes the shared test,
+    and the sim grasps the object at the start; the sim-only screen draws from the same stream
+    but keeps poses the shared test refuses (seed 7's first rectangular2 start: the sim grasps
+    the long bar where the shared test finds fingers B and the palm overlapping it fully open)."""
+    from rg_common.contact_geometry import object_shape
+    from rg_common.feasibility import grasp_feasibility
+
+    shape = object_shape("rectangular2")
+    (case,) = ps.draw_cases("rectangular2", 1, SEED, math.radians(11), 0.006)
+    poses = [case["requested"]] + [g["goal"] for g in case["goals"].values()]
+    assert set(case["goals"]) == set(ps.KINDS)
+    for p in poses:
+        assert grasp_feasibility(shape, Pose.of(p["pos_m"], p["quat_wxyz"])).ok
+    (old,) = ps.draw_cases("rectangular2", 1, SEED, math.radians(11), 0.006, screen="sim")
+    assert not grasp_feasibility(shape, Pose.of(old["requested"]["pos_m"], old["requested"]["quat_wxyz"])).ok
+    with pytest.raises(ValueError):
+        ps.draw_cases("cube", 1, SEED, math.radians(11), 0.006, screen="none")
 
 
 @pytest.mark.slow

@@ -1,13 +1,14 @@
 """``rg eval --steps``: the primitive-step benchmark of the low-level controller (issue 13, item 4).
 
 From ``--starts`` feasible starts per object (poses uniform in the workspace box, orientations
-uniform in SO(3), kept when the sim's grasp holds the object there), two primitive steps each:
+uniform in SO(3), kept when the shared grasp-feasibility test passes them and the sim's grasp
+holds the object there; ``--screen sim``: the sim's grasp alone), two primitive steps each:
 
 * ``rot``: turn the settled object by ``--rot-deg`` (11 deg, the planner's step) about a random
   axis (uniform on the sphere) through its origin, position unchanged;
 * ``trans``: shift it by ``--trans-mm`` (6 mm) in a random direction, orientation unchanged.
 
-A goal must itself be graspable by the sim (redrawn otherwise, ``--goal-draws`` tries). Every
+A goal must itself be feasible by the same screen (redrawn otherwise, up to 20 tries). Every
 episode starts from the sim's grasp at the start (seeded reset) and runs the controller alone
 (``AimAndRollPolicy``) with its own termination test; success = the controller's REACHED
 (e_p < 5 mm and eq. 5 < 0.05).
@@ -81,10 +82,27 @@ def unwanted_motion(kind: str, start: Pose, end: Pose, direction: np.ndarray, ro
     return 1e3 * math.hypot(off, max(0.0, along - trans_m)), math.degrees(float(np.linalg.norm(r)))
 
 
+SCREENS = ("shared", "sim")
+"""How a start or goal is judged feasible: ``shared``, the one grasp-feasibility test
+(``rg_common.feasibility.grasp_feasibility``, which the planner, datagen and ``rg eval`` use)
+and then the sim's grasp; ``sim``, the sim's grasp alone (the committed cases of the rounds
+before 2026-12-24's fifth session were drawn so)."""
+
+
 def draw_cases(obj: str, starts: int, seed: int, rot_rad: float, trans_m: float, goal_draws: int = 20,
-               max_draws: int = 400) -> list[dict]:
-    """``starts`` feasible starts of ``obj``, each with a feasible rot and trans goal (plain data)."""
+               max_draws: int = 400, screen: str = "shared") -> list[dict]:
+    """``starts`` feasible starts of ``obj``, each with a feasible rot and trans goal (plain data);
+    feasible as ``screen`` says (:data:`SCREENS`)."""
+    from rg_common.contact_geometry import object_shape
+    from rg_common.feasibility import grasp_feasibility
     from rg_sim.sim import HandSim
+
+    if screen not in SCREENS:
+        raise ValueError(f"screen must be one of {SCREENS}, got {screen!r}")
+    shape = object_shape(obj) if screen == "shared" else None
+
+    def holds(pose: Pose) -> bool:
+        return shape is None or grasp_feasibility(shape, pose).ok
 
     sim = HandSim(obj)
     rng = np.random.default_rng([seed, OBJECTS.index(obj) if obj in OBJECTS else 99])
@@ -94,6 +112,8 @@ def draw_cases(obj: str, starts: int, seed: int, rot_rad: float, trans_m: float,
             break
         requested = random_start(rng)
         sim_seed = int(rng.integers(1 << 30))
+        if not holds(requested):
+            continue
         res = sim.reset(obj, requested, sim_seed)
         if not res.ok:
             continue
@@ -104,7 +124,7 @@ def draw_cases(obj: str, starts: int, seed: int, rot_rad: float, trans_m: float,
             for _ in range(goal_draws):
                 u = _unit(rng)
                 goal = step_goal(kind, start, u, rot_rad, trans_m)
-                if sim.reset(obj, goal, sim_seed).ok:
+                if holds(goal) and sim.reset(obj, goal, sim_seed).ok:
                     case["goals"][kind] = {"direction": u.tolist(), "goal": goal.to_dict()}
                     break
         if len(case["goals"]) == len(KINDS):
@@ -220,6 +240,10 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--trans-mm", type=float, default=6.0)
     p.add_argument("--set", action="append", default=[], metavar="NAME=VALUE", help="ControllerConfig override (repeatable)")
     p.add_argument("--cases", default=None, help="cases file to reuse (default: OUT/cases.json, drawn when missing)")
+    p.add_argument("--screen", choices=SCREENS, default="shared",
+                   help="how drawn starts and goals are judged feasible: the shared grasp-feasibility test and then the "
+                        "sim's grasp (default), or the sim's grasp alone (the committed cases before 2026-12-24's "
+                        "fifth session; pass it to reuse or resume those)")
     return p
 
 
@@ -267,6 +291,8 @@ def main(argv: list[str] | None = None) -> int:
     out.mkdir(parents=True, exist_ok=True)
     settings = {"starts": args.starts, "seed": args.seed, "rot_deg": args.rot_deg, "trans_mm": args.trans_mm,
                 "overrides": overrides, "controller": config_digest(ControllerConfig(**overrides)), "physics": sim_physics()}
+    if args.screen != "sim":  # folders from before the option were screened by the sim's grasp alone
+        settings["screen"] = args.screen
     spath = out / "settings.json"
     if spath.exists():
         old = json.loads(spath.read_text())
@@ -280,11 +306,11 @@ def main(argv: list[str] | None = None) -> int:
               file=sys.stderr)
         return 2
     cases: dict = json.loads(cases_path.read_text()) if cases_path.exists() else {}
-    key = f"{args.seed}/{args.starts}/{args.rot_deg}/{args.trans_mm}"
+    key = f"{args.seed}/{args.starts}/{args.rot_deg}/{args.trans_mm}" + ("" if args.screen == "sim" else f"/{args.screen}")
     for obj in objects:
         if f"{key}/{obj}" not in cases:
             print(f"drawing {args.starts} feasible starts for {obj} ...", flush=True)
-            cases[f"{key}/{obj}"] = draw_cases(obj, args.starts, args.seed, rot_rad, trans_m)
+            cases[f"{key}/{obj}"] = draw_cases(obj, args.starts, args.seed, rot_rad, trans_m, screen=args.screen)
             cases_path.write_text(json.dumps(cases))
     spath.write_text(json.dumps({**settings, "command": recorded_command(argv or [])}, indent=1))
     results = out / "results.jsonl"
