@@ -24,6 +24,7 @@ COMMANDS: dict[str, tuple[str, str]] = {
     "eval": ("rg_lab.eval.evaluate", "the paper's ablation in simulation (same as `rg eval`)"),
     "fig7": ("rg_lab.eval.fig7", "Fig. 7-style figure: trajectories as object ghosts along the path"),
     "baseline": ("rg_lab.eval.baseline", "the controller alone on random start/goal pairs"),
+    "compare": ("rg_lab.eval.compare", "two results folders of the same trials, trial by trial (McNemar's test)"),
     "timestep-study": ("rg_lab.studies.timestep_study", "how the physics step changes outcomes"),
     "chamfer": ("rg_lab.studies.chamfer", "the model's objects against the authors' point clouds"),
     "linkage": ("rg_lab.studies.linkage_opt", "optimise the palm's Sarrus linkage"),
