@@ -58,6 +58,31 @@ def test_desired_motion_uses_the_schedule():
     assert np.linalg.norm(dtheta) == pytest.approx(CFG.rot_gain_per_step * e_q)
 
 
+@pytest.mark.parametrize("angle_deg", [5.0, 60.0, 100.0, 101.0, 150.0, 179.0])
+def test_rotation_error_cap_binds_only_beyond_its_angle(angle_deg):
+    """Eq. 5's error is sqrt(2) sin(theta / 4), so a cap c binds beyond theta = 4 asin(c / sqrt 2)
+    (100.4 deg for 0.6); the default (1) never binds."""
+    pose = Pose.identity()
+    goal = Pose.of([0, 0, 0], quat_from_axis_angle([0.3, -0.5, 0.8], math.radians(angle_deg)))
+    e_q = math.sqrt(2.0) * math.sin(math.radians(angle_deg) / 4)
+    _, dtheta, _, e = desired_object_motion(CFG, pose, goal)
+    assert e == pytest.approx(e_q)
+    uncapped = CFG.rot_gain_per_step * approach_error(e_q, CFG.approach_gain_boost, CFG.rot_approach_floor)
+    assert np.linalg.norm(dtheta) == pytest.approx(uncapped)
+    capped = replace(CFG, rot_error_cap=0.6)
+    _, dtheta_c, _, _ = desired_object_motion(capped, pose, goal)
+    binds = angle_deg > math.degrees(4 * math.asin(0.6 / math.sqrt(2.0)))
+    assert np.linalg.norm(dtheta_c) == pytest.approx(CFG.rot_gain_per_step * 0.6 if binds else uncapped)
+    np.testing.assert_allclose(dtheta_c / np.linalg.norm(dtheta_c), dtheta / np.linalg.norm(dtheta))  # same axis
+
+
+def test_rotation_error_cap_is_outside_the_labelled_version_when_off():
+    from rg_controller.core.config import behaviour_fields
+
+    assert "rot_error_cap" not in behaviour_fields(CFG)
+    assert behaviour_fields(replace(CFG, rot_error_cap=0.6))["rot_error_cap"] == 0.6
+
+
 # ---------------------------------------------------------------- pivot drag and turning
 def _grasp(rng):
     q = nominal_joints()

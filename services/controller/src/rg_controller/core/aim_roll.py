@@ -70,7 +70,8 @@ def desired_object_motion(config: ControllerConfig, pose: Pose, goal: Pose) -> t
     if angle < EPS:
         axis = np.zeros(3)
     dp = config.pos_gain_per_step * approach_error(float(e_p), config.approach_gain_boost, config.pos_approach_floor_m) * direction
-    dtheta = config.rot_gain_per_step * approach_error(e_q, config.approach_gain_boost, config.rot_approach_floor) * axis
+    e_rot = min(config.rot_error_cap, approach_error(e_q, config.approach_gain_boost, config.rot_approach_floor))
+    dtheta = config.rot_gain_per_step * e_rot * axis
     return dp, dtheta, float(e_p), e_q
 
 

@@ -30,14 +30,14 @@ _ROLLER_PER_PHYSICS_STEP_RAD = math.radians(0.2)
 _PALM_PER_PHYSICS_STEP_M = 0.0002
 
 
-VERSION_NEUTRAL_OFF: dict[str, object] = {}
+VERSION_NEUTRAL_OFF: dict[str, object] = {"rot_error_cap": 1.0}
 """Options added after the shipped reachability data were labelled, each with the value that
 leaves the controller as it was (its *off* value): :func:`behaviour_fields` leaves such a field
 out while it has that value. The reachability labels describe the controller, and the version
 recorded with them (``rg_lab.data.datagen.controller_version``) is built from the config's
 fields; without this list, adding any field, even one that is off, would mark every dataset
 and model stale. An option whose default is *on* changes the controller and must not be
-listed. Empty: every field of today's config is part of the version the shipped data carry."""
+listed."""
 
 
 def behaviour_fields(config: "ControllerConfig") -> dict[str, object]:
@@ -77,6 +77,14 @@ class ControllerConfig:
     rot_approach_floor: float = 0.15
     """Eq. 5 error (~25 deg) below which the commanded rotation is held at k_w * 0.15 = 0.003 rad
     (0.17 deg) per step, until 3 k_w e_q is smaller."""
+    rot_error_cap: float = 1.0
+    """Ours, off by default: the eq. 5 error the rotation gain multiplies is at most this, so a
+    large turn starts at k_w * cap instead of up to k_w * 1 (1.15 deg per step at 180 deg). 1 is
+    off (eq. 5's error is at most 1); steps of less than ~100 deg are never capped at 0.6.
+    Measured at 0.6 (``docs/manipulation.md`` round 19): condition 3 on B-E 185 against 176 of
+    383 trials of the untuned seeds (won 23, lost 14, McNemar p = 0.19), the cube 75 against
+    74 of 95; not the default, since every reachability label would have to be simulated again
+    with it."""
 
     # ------------------------------------------------------------ per-step increment limits
     max_base_step_rad: float = PHYSICS_SUBSTEPS_PER_CONTROL_STEP * _BASE_PER_PHYSICS_STEP_RAD
