@@ -93,3 +93,28 @@ def test_folders_run_with_other_seeds_are_refused(tmp_path, capsys):
     assert cmp.main([str(tmp_path / "a"), str(tmp_path / "b")]) == 2
     assert "seed 2" in capsys.readouterr().out
     assert cmp.main([str(tmp_path / "a"), str(tmp_path / "c")]) == 0
+
+
+def test_pooled_seeds_add_their_discordant_trials_and_never_pair_across_seeds(tmp_path, capsys):
+    """Two seeds' folders with the same keys: pooled, each seed's trials pair only with their own
+    (seed 1: won 1 lost 0; seed 2: won 2 lost 1 -> won 3 lost 1, p = 2 (1 + 4) / 16)."""
+    def folder(name, seed, outcomes):
+        rows = [{**_row("mug", i, ok, "reached" if ok else "timeout"), "sim_seed": 100 * seed + i}
+                for i, ok in enumerate(outcomes)]
+        _write(tmp_path / name, "baseline.jsonl", rows)
+        (tmp_path / name / "settings.json").write_text(json.dumps({"seed": seed}))
+        return str(tmp_path / name)
+
+    b1, o1 = folder("b1", 1, [False, True]), folder("o1", 1, [True, True])
+    b2, o2 = folder("b2", 2, [False, False, True, True]), folder("o2", 2, [True, True, False, True])
+    base, other = cmp.pooled_rows([(b1, o1), (b2, o2)])
+    mug = {t.name: t for t in cmp.compare(base, other)}["mug"]
+    assert (mug.trials, mug.base, mug.other, mug.won, mug.lost) == (6, 3, 5, 3, 1)
+    assert mug.p_mcnemar == pytest.approx(2 * 5 / 16)
+    assert cmp.main([b1, o1, "--and", b2, o2]) == 0
+    assert "| mug | 6 | 3 | 5 | 3 | 1 | 0.625 |" in capsys.readouterr().out
+    # a pair of other seeds inside the pool, or two OTHERs with --and, are refused
+    assert cmp.main([b1, o1, "--and", b2, o1]) == 2
+    assert "seed 2" in capsys.readouterr().out
+    assert cmp.main([b1, o1, o1, "--and", b2, o2]) == 2
+    assert "one OTHER" in capsys.readouterr().out

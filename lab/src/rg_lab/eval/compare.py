@@ -1,6 +1,7 @@
 """``rg lab compare``: two results folders of the same trials, compared trial by trial.
 
     uv run rg lab compare BASE OTHER [OTHER ...] [--condition c2] [--group B-E=cube_w_opening,mug,...]
+    uv run rg lab compare BASE OTHER --and BASE2 OTHER2 [--and BASE3 OTHER3 ...]   # seeds pooled
 
 BASE and OTHER are folders written by ``rg lab baseline`` (``baseline.jsonl``), ``rg eval``
 (``results.jsonl``) or ``rg eval --steps`` (``results.jsonl``) on the same trials (the same
@@ -12,6 +13,11 @@ and McNemar's exact test on those discordant trials (two-sided: twice the binomi
 the smaller count, n = won + lost, p = 1/2), which is the test for paired outcomes: the
 trials both runs share carry no information about the difference. The failures' terminations
 are counted per run.
+
+Pooled (``--and``): several seeds' pairs of folders, each pair checked and paired as above,
+counted together (the trials of different pairs never meet: a key is taken per pair), so the
+test sees every discordant trial of the seeds at once, as ``docs/manipulation.md`` reports a
+setting over the six seeds it was not tuned on.
 
 Why paired: the rounds of ``docs/manipulation.md`` compare settings on the same trials, and
 the unpaired Fisher test on the two success counts ignores that, so it cannot tell a
@@ -134,6 +140,17 @@ def compare(base: dict[str, dict], other: dict[str, dict], condition: str | None
     return out
 
 
+def pooled_rows(pairs: list[tuple[str | Path, str | Path]]) -> tuple[dict[str, dict], dict[str, dict]]:
+    """(base, other) rows of several pairs of folders, each pair checked for its seed, with every
+    key taken per pair (``i:key``) so that the trials of two seeds never pair with each other."""
+    base, other = {}, {}
+    for i, (b, o) in enumerate(pairs):
+        check_same_seed(b, o)
+        base.update({f"{i}:{k}": r for k, r in load_rows(b).items()})
+        other.update({f"{i}:{k}": r for k, r in load_rows(o).items()})
+    return base, other
+
+
 def markdown(base_name: str, other_name: str, tallies: list[Tally]) -> str:
     lines = [f"`{other_name}` against `{base_name}` (paired trials, both grasped)", "",
              "| trials | n | base | other | won | lost | McNemar p | base failures | other failures |",
@@ -169,6 +186,9 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--condition", default=None, help="rg eval folders: only this condition's trials (e.g. c2)")
     p.add_argument("--group", action="append", default=[], metavar="NAME=OBJ,OBJ",
                    help="a group of objects reported together, repeatable (default: B-E)")
+    p.add_argument("--and", dest="also", action="append", nargs=2, default=[], metavar=("BASE", "OTHER"),
+                   help="another pair of folders (e.g. another seed) pooled with BASE OTHER, repeatable; "
+                        "then only one OTHER")
     p.add_argument("--json", action="store_true", help="print JSON instead of markdown tables")
     return p
 
@@ -178,10 +198,19 @@ def main(argv: list[str] | None = None) -> int:
     a = p.parse_args(argv)
     try:
         groups = parse_groups(a.group)
-        base = load_rows(a.base)
-        for o in a.others:
-            check_same_seed(a.base, o)
-        report = {o: compare(base, load_rows(o), a.condition, groups) for o in a.others}
+        if a.also:
+            if len(a.others) != 1:
+                raise ValueError("--and pools pairs of folders: give one OTHER with BASE")
+            pairs = [(a.base, a.others[0]), *map(tuple, a.also)]
+            base, other = pooled_rows(pairs)
+            a.base = " + ".join(b for b, _ in pairs)
+            name = " + ".join(o for _, o in pairs)
+            report = {name: compare(base, other, a.condition, groups)}
+        else:
+            base = load_rows(a.base)
+            for o in a.others:
+                check_same_seed(a.base, o)
+            report = {o: compare(base, load_rows(o), a.condition, groups) for o in a.others}
     except (ValueError, FileNotFoundError, KeyError) as e:
         print(f"rg lab compare: {e}")
         return 2
