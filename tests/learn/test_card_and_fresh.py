@@ -331,12 +331,15 @@ def test_an_option_listed_version_neutral_leaves_the_version_unchanged_only_whil
     default = ControllerConfig()
     before = controller_version(default)
     assert '"contact_loss_steps": 1' in before  # an option that is off (1 = no hysteresis)
-    monkeypatch.setattr(config_mod, "VERSION_NEUTRAL_OFF", {"contact_loss_steps": 1})
+    listed = dict(config_mod.VERSION_NEUTRAL_OFF)  # the options listed today (their off values)
+    monkeypatch.setattr(config_mod, "VERSION_NEUTRAL_OFF", {**listed, "contact_loss_steps": 1})
     assert '"contact_loss_steps"' not in controller_version(default)  # off: left out
     on = controller_version(replace(default, contact_loss_steps=5))
     assert '"contact_loss_steps": 5' in on and on != controller_version(default)  # on: part of the version
-    monkeypatch.setattr(config_mod, "VERSION_NEUTRAL_OFF", {})
+    monkeypatch.setattr(config_mod, "VERSION_NEUTRAL_OFF", listed)
     assert controller_version(default) == before
+    for name in listed:  # every option listed today is out of the version while off
+        assert f'"{name}"' not in before
 
 
 def test_card_flags_models_whose_objects_changed_shape_since_labelling():
