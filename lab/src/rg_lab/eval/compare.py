@@ -198,14 +198,14 @@ def main(argv: list[str] | None = None) -> int:
     a = p.parse_args(argv)
     try:
         groups = parse_groups(a.group)
+        base_name = a.base
         if a.also:
             if len(a.others) != 1:
                 raise ValueError("--and pools pairs of folders: give one OTHER with BASE")
             pairs = [(a.base, a.others[0]), *map(tuple, a.also)]
             base, other = pooled_rows(pairs)
-            a.base = " + ".join(b for b, _ in pairs)
-            name = " + ".join(o for _, o in pairs)
-            report = {name: compare(base, other, a.condition, groups)}
+            base_name = " + ".join(b for b, _ in pairs)
+            report = {" + ".join(o for _, o in pairs): compare(base, other, a.condition, groups)}
         else:
             base = load_rows(a.base)
             for o in a.others:
@@ -217,7 +217,7 @@ def main(argv: list[str] | None = None) -> int:
     if a.json:
         print(json.dumps({o: [asdict(t) for t in ts] for o, ts in report.items()}, indent=1))
     else:
-        print("\n".join(markdown(a.base, o, ts) for o, ts in report.items()))
+        print("\n".join(markdown(base_name, o, ts) for o, ts in report.items()))
     return 0
 
 
